@@ -1,0 +1,33 @@
+"""The ``reflectorcli`` command line (typer). Each command lives in a module of its own here."""
+
+from __future__ import annotations
+
+from typing import Annotated, Optional
+
+import typer
+
+from .. import __version__
+from .common import app
+
+# Register commands, in the order `--help` lists them.
+from . import layout as _layout  # noqa: E402,F401
+
+__all__ = ["app", "main"]
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"reflectorcli {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: Annotated[Optional[bool], typer.Option("--version", callback=_version, is_eager=True,
+                                                    help="Show the version and exit.")] = None,
+) -> None:
+    """Plan, check and dry-run reflector-based laser navigation for warehouse AGVs."""
+
+
+def main() -> None:
+    app()

@@ -1,0 +1,98 @@
+"""What every command shares: the app, error handling, JSON output, consoles.
+
+The CLI is a thin layer: parse, call the library, render. Only here do errors become exit
+codes (0 ok, 1 a check failed, 2 bad usage or input, 3 internal error, 130 interrupted).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import typer
+from rich.console import Console
+
+from ..errors import InputError, UsageError
+
+__all__ = ["app", "out", "err", "handled", "emit_json", "check_writable", "EXIT_OK", "EXIT_FAIL",
+           "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPT"]
+
+EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_BUG, EXIT_INTERRUPT = 0, 1, 2, 3, 130
+
+app = typer.Typer(
+    name="reflectorcli",
+    help="Plan, check and dry-run reflector-based laser navigation for warehouse AGVs.\n\n"
+    "Maps are YAML files (see maps/); every command reads one and reports on the terminal, "
+    "or as one JSON object with --json.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
+    rich_markup_mode="rich",
+)
+
+#: Terminal output; wide enough that tables are not squeezed when piped.
+out = Console(highlight=False, soft_wrap=False, width=None if sys.stdout.isatty() else 120)
+#: Messages, progress and warnings go to stderr so stdout stays clean for --json.
+err = Console(stderr=True, highlight=False)
+
+
+def _print_error(text: str) -> None:
+    sys.stderr.write(text.rstrip("\n") + "\n")
+    sys.stderr.flush()
+
+
+@contextmanager
+def handled() -> Iterator[None]:
+    """Turn library errors into located messages and exit codes; no tracebacks for users."""
+    try:
+        yield
+    except InputError as exc:
+        _print_error(str(exc))
+        n = len(exc.issues)
+        if n > 1:
+            _print_error(f"{n} problems found")
+        raise typer.Exit(EXIT_INPUT) from None
+    except UsageError as exc:
+        _print_error(f"error: {exc}" + (f"\n    hint: {exc.hint}" if exc.hint else ""))
+        raise typer.Exit(EXIT_INPUT) from None
+    except KeyboardInterrupt:
+        _print_error("interrupted")
+        raise typer.Exit(EXIT_INTERRUPT) from None
+    except (typer.Exit, typer.Abort):
+        raise
+    except BrokenPipeError:
+        raise typer.Exit(EXIT_OK) from None
+    except Exception as exc:  # a bug: say so plainly, keep the traceback for developers
+        if os.environ.get("REFLECTORCLI_DEBUG"):
+            raise
+        _print_error(f"internal error: {type(exc).__name__}: {exc}\n"
+                     "    this is a bug in reflectorcli; rerun with REFLECTORCLI_DEBUG=1 for the traceback")
+        raise typer.Exit(EXIT_BUG) from None
+
+
+def emit_json(obj: Any) -> None:
+    """Print one JSON object on stdout, nothing else; keys in the order built (byte-stable)."""
+    sys.stdout.write(json.dumps(obj, ensure_ascii=False, allow_nan=False) + "\n")
+    sys.stdout.flush()
+
+
+def check_writable(path: Path | None, what: str = "output") -> None:
+    """Fail with exit 2 before any work when ``path`` cannot be written."""
+    if path is None:
+        return
+    if path.exists() and path.is_dir():
+        raise UsageError(f"{what} '{path}' is a directory", hint="give a file name")
+    parent = path.parent if str(path.parent) else Path(".")
+    probe = parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK):
+        raise UsageError(f"cannot write {what} '{path}': '{probe}' is not a writable directory")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"cannot write {what} '{path}': permission denied")

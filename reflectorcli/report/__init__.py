@@ -1,0 +1,1 @@
+"""Reports: terminal summaries, plots and survey sheets, built from library results."""
