@@ -397,26 +397,85 @@ def write_layout(layout: Layout, path: str | os.PathLike[str]) -> None:
     atomic_write(path, layout_to_yaml(layout, map_ref=map_ref))
 
 
+def _fast_parse(text: str) -> dict[str, Any] | None:
+    """Parse the exact form :func:`layout_to_yaml` writes (values and list items as JSON).
+
+    A general YAML parser needs over a second for a 15,000-reflector layout; this reads it in
+    milliseconds. Anything else (hand edits, other YAML styles) returns None and goes the slow,
+    fully located way.
+    """
+    import json
+
+    data: dict[str, Any] = {}
+    current: list[Any] | None = None
+    try:
+        for line in text.splitlines():
+            if not line or line.startswith("#"):
+                continue
+            if line.startswith("  - "):
+                if current is None:
+                    return None
+                current.append(json.loads(line[4:]))
+                continue
+            key, sep, rest = line.partition(":")
+            if not sep or key.startswith(" ") or key in data:
+                return None
+            rest = rest.strip()
+            if not rest:
+                current = data[key] = []
+                continue
+            current = None
+            try:
+                data[key] = json.loads(rest)
+            except ValueError:
+                if key != "kind":  # the one plain (unquoted) scalar the writer emits
+                    return None
+                data[key] = rest
+    except ValueError:
+        return None
+    return data
+
+
 def load_layout(path: str | os.PathLike[str]) -> Layout:
     """Read a layout file written by :func:`write_layout`; located errors as :class:`InputError`."""
-    marked = load_marked(path, what="layout file", example_key="kind")
-    if marked.data.get("kind") != LAYOUT_KIND:
-        if "roads" in marked.data and "grid" in marked.data:
-            raise InputError.single(marked.file, "this is a map file, not a layout file", line=1, path="kind",
-                                    hint="make a layout with `reflectorcli layout MAP -o LAYOUT.yaml`")
-    spec = validate(LayoutFile, marked)
-    issues: list[Issue] = []
+    from pydantic import ValidationError
+
+    spec: LayoutFile | None = None
+    file = str(path)
+    try:
+        fast = _fast_parse(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError):
+        fast = None  # the slow path reports it with its location
+    if fast is not None:
+        try:
+            spec = LayoutFile.model_validate(fast)
+        except ValidationError:
+            spec = None
+    if spec is None:
+        marked = load_marked(path, what="layout file", example_key="kind")
+        if marked.data.get("kind") != LAYOUT_KIND:
+            if "roads" in marked.data and "grid" in marked.data:
+                raise InputError.single(marked.file, "this is a map file, not a layout file", line=1, path="kind",
+                                        hint="make a layout with `reflectorcli layout MAP -o LAYOUT.yaml`")
+        spec = validate(LayoutFile, marked)
+        file = marked.file
+    return _layout_from_spec(spec, file)
+
+
+def _layout_from_spec(spec: LayoutFile, file: str) -> Layout:
     seen: dict[str, int] = {}
+    dups = []
     for k, r in enumerate(spec.reflectors):
         if r.id in seen:
-            issues.append(marked.issue(("reflectors", k, "id"), f"duplicate reflector id '{r.id}'",
-                                       f"already used by reflectors[{seen[r.id]}]"))
+            dups.append((k, r.id))
         seen.setdefault(r.id, k)
-    if issues:
-        raise InputError(issues)
+    if dups:
+        marked = load_marked(file, what="layout file", example_key="kind")
+        raise InputError(marked.issue(("reflectors", k, "id"), f"duplicate reflector id '{rid}'",
+                                      f"already used by reflectors[{seen[rid]}]") for k, rid in dups)
     map_path = None
     if spec.map is not None:
-        map_path = str(Path(marked.file).parent / spec.map)
+        map_path = str(Path(file).parent / spec.map)
     return Layout(
         map_name=spec.map_name,
         diameter=spec.diameter_m,

@@ -233,6 +233,11 @@ def _message(err: dict[str, Any], model: type[BaseModel], loc: tuple[str | int, 
         return msg + (f" (did you mean '{guess}'?)" if guess else ""), None
     if kind == "string_pattern_mismatch":
         return "not a valid id: use letters, digits, '_', '.', '-'", None
+    if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
+        ctx = err.get("ctx", {})
+        op = {"greater_than": ">", "greater_than_equal": ">=", "less_than": "<", "less_than_equal": "<="}[kind]
+        bound = next(iter(ctx.values()), "?")
+        return f"must be {op} {bound}, got {_describe(err.get('input'))}", None
     if kind == "value_error":
         return str(err.get("ctx", {}).get("error", err["msg"])), None
     msg = str(err["msg"])

@@ -304,8 +304,62 @@ class Topology:
 def load_map(path: str | os.PathLike[str]) -> Topology:
     """Read, validate and build the map at ``path``; raises :class:`InputError` on any problem."""
     marked = load_marked(path, what="map file", example_key="name")
-    spec = validate(MapFile, marked)
+    try:
+        spec = validate(MapFile, marked)
+    except InputError as schema_error:
+        # Report what the checks below find in the parts that are valid, too: all problems at once.
+        partial = _partial_spec(marked)
+        if partial is None:
+            raise
+        try:
+            build_topology(partial, marked, partial=True)
+        except InputError as more:
+            raise InputError([*schema_error.issues, *more.issues]) from None
+        except Exception:  # the valid parts may not be enough to go on; the schema errors stand
+            raise schema_error from None
+        raise
     return build_topology(spec, marked)
+
+
+def _partial_spec(marked: Marked) -> MapFile | None:
+    """The valid parts of an invalid map (invalid list items become None), or None."""
+    from pydantic import BaseModel, ValidationError
+
+    from .schema import (ExtraReflectorSpec, GridSpec, InterferenceSpec, NodeSpec, ObstacleSpec,
+                         ReferenceSpec, ReflectorSpec)
+
+    data = marked.data
+
+    def one(model: type[BaseModel], value: Any) -> Any:
+        try:
+            return model.model_validate(value)
+        except ValidationError:
+            return None
+
+    def many(model: type[BaseModel], value: Any) -> list[Any]:
+        return [one(model, v) for v in value] if isinstance(value, list) else []
+
+    raw_grid = data.get("grid")
+    grid = one(GridSpec, raw_grid)
+    if grid is None and isinstance(raw_grid, dict):  # e.g. only an unknown key beside valid ones
+        grid = one(GridSpec, {k: v for k, v in raw_grid.items() if k in GridSpec.model_fields})
+    if grid is None:
+        return None
+    width = data.get("road_width_m", 1.0)
+    if isinstance(width, bool) or not isinstance(width, (int, float)) or not width > 0 or not math.isfinite(width):
+        width = 1.0
+    refl = data.get("reflectors")
+    rspec = ReflectorSpec()
+    if isinstance(refl, dict):
+        rspec = ReflectorSpec.model_construct(
+            omit=[], extra=many(ExtraReflectorSpec, refl.get("extra")))
+    return MapFile.model_construct(
+        name=str(data.get("name", "")), grid=grid, road_width_m=float(width),
+        nodes=many(NodeSpec, data.get("nodes")), roads=many(RoadSpec, data.get("roads")),
+        obstacles=many(ObstacleSpec, data.get("obstacles")),
+        references=many(ReferenceSpec, data.get("references")), reflectors=rspec,
+        interference=many(InterferenceSpec, data.get("interference")),
+    )
 
 
 def _shifted(points: Sequence[Sequence[float]], dx: float, dy: float) -> list[tuple[float, float]]:
@@ -324,8 +378,12 @@ def _fmt_pt(p: Sequence[float]) -> str:
     return f"[{fmt_num(p[0])}, {fmt_num(p[1])}]"
 
 
-def build_topology(spec: MapFile, marked: Marked) -> Topology:
-    """Turn a validated map file into a :class:`Topology`; semantic errors as one InputError."""
+def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> Topology:
+    """Turn a validated map file into a :class:`Topology`; semantic errors as one InputError.
+
+    With ``partial`` the spec holds only the valid parts of an invalid file (invalid list items
+    are None): the checks run on what is there, and checks that need the whole file are skipped.
+    """
     issues: list[Issue] = []
     lattice = Lattice(spec.grid.spacing_m, (spec.grid.origin[0], spec.grid.origin[1]))
     s = lattice.spacing
@@ -339,7 +397,17 @@ def build_topology(spec: MapFile, marked: Marked) -> Topology:
     edge_list: list[tuple[tuple[int, int], tuple[int, int]]] = []
     total_nodes = 0
     for ri, rs in enumerate(spec.roads):
+        if rs is None:
+            continue
         loc_r: tuple[str | int, ...] = ("roads", ri)
+        for ident, _dx, _dy, _k in _copies(rs.id, rs.repeat):
+            if ident in road_src:
+                issues.append(marked.issue(
+                    (*loc_r, "id"), f"duplicate road id '{ident}'",
+                    f"already used by {_where(marked, road_src[ident])}",
+                ))
+                break
+            road_src[ident] = (*loc_r, "id")
         width = rs.width_m if rs.width_m is not None else spec.road_width_m
         if rs.repeat is not None and lattice.index(
             lattice.origin[0] + rs.repeat.step[0], lattice.origin[1] + rs.repeat.step[1]
@@ -396,18 +464,14 @@ def build_topology(spec: MapFile, marked: Marked) -> Topology:
                 ))
             roads.append(Road(ident, tuple(lattice.point(*lattice.index(*p)) for p in pts),  # type: ignore[misc]
                               width, tuple(segments)))
-            if ident in road_src:
-                issues.append(marked.issue(
-                    (*loc_r, "id"), f"duplicate road id '{ident}'",
-                    f"already used by {_where(marked, road_src[ident])}",
-                ))
-            else:
-                road_src[ident] = (*loc_r, "id")
 
     # --- named nodes
     names: dict[tuple[int, int], tuple[str, tuple[str, ...]]] = {}
     seen_node_ids: dict[str, tuple[str | int, ...]] = {}
+    roads_complete = not partial or all(r is not None for r in spec.roads)
     for ni, ns in enumerate(spec.nodes):
+        if ns is None:
+            continue
         loc_n: tuple[str | int, ...] = ("nodes", ni)
         if ns.id in seen_node_ids:
             issues.append(marked.issue((*loc_n, "id"), f"duplicate node id '{ns.id}'",
@@ -421,6 +485,8 @@ def build_topology(spec: MapFile, marked: Marked) -> Topology:
                                        f"nearest lattice point is {_fmt_pt(lattice.nearest(*ns.at))}"))
             continue
         if ij not in node_roads:
+            if not roads_complete:
+                continue  # the road it is on may be one of the invalid ones
             near = _nearest_road_node(node_order, lattice, ns.at)
             issues.append(marked.issue((*loc_n, "at"),
                                        f"node '{ns.id}' at {_fmt_pt(ns.at)} is not on any road",
@@ -443,6 +509,8 @@ def build_topology(spec: MapFile, marked: Marked) -> Topology:
     obstacles: list[Obstacle] = []
     obst_src: dict[str, tuple[str | int, ...]] = {}
     for oi, os_ in enumerate(spec.obstacles):
+        if os_ is None:
+            continue
         loc_o: tuple[str | int, ...] = ("obstacles", oi)
         if os_.rect is not None:
             x0, y0, x1, y1 = os_.rect
@@ -455,13 +523,15 @@ def build_topology(spec: MapFile, marked: Marked) -> Topology:
         else:
             assert os_.polygon is not None
             base = shapely.Polygon([(p[0], p[1]) for p in os_.polygon])
+            corners = np.asarray(os_.polygon, dtype=float)
+            if np.linalg.matrix_rank(corners - corners[0], tol=1e-9) < 2:
+                issues.append(marked.issue((*loc_o, "polygon"), "polygon has no area (its corners lie on one line)",
+                                           "a polygon needs at least three corners not on one line"))
+                continue
             if not base.is_valid:
                 reason = shapely.is_valid_reason(base)
                 issues.append(marked.issue((*loc_o, "polygon"), f"polygon is not valid: {reason}",
                                            "list the corners in order around the outline, without crossing edges"))
-                continue
-            if base.area <= 1e-12:
-                issues.append(marked.issue((*loc_o, "polygon"), "polygon has no area (all corners on one line)"))
                 continue
         for ident, dx, dy, _k in _copies(os_.id, os_.repeat):
             if ident in obst_src:
@@ -476,10 +546,14 @@ def build_topology(spec: MapFile, marked: Marked) -> Topology:
     references: list[Reference] = []
     _unique_ids(spec.references, "references", "reference", marked, issues)
     for r in spec.references:
+        if r is None:
+            continue
         references.append(Reference(r.id, r.at[0], r.at[1]))
     zones: list[InterferenceZone] = []
     _unique_ids(spec.interference, "interference", "interference zone", marked, issues)
     for zi, z in enumerate(spec.interference):
+        if z is None:
+            continue
         x0, y0, x1, y1 = z.rect
         if not (x0 < x1 and y0 < y1):
             issues.append(marked.issue(("interference", zi, "rect"), "rect is empty or inverted",
@@ -490,6 +564,8 @@ def build_topology(spec: MapFile, marked: Marked) -> Topology:
 
     if issues:
         raise InputError(issues)
+    if partial:
+        raise InputError([])
 
     index_of = {ij: k for k, ij in enumerate(node_order)}
     nodes = []
@@ -561,6 +637,8 @@ def _unique_ids(items: Sequence[Any], where: str | tuple[str, ...], what: str, m
     base = (where,) if isinstance(where, str) else where
     seen: dict[str, int] = {}
     for k, item in enumerate(items):
+        if item is None:
+            continue
         if item.id in seen:
             first = (*base, seen[item.id], "id")
             issues.append(marked.issue((*base, k, "id"), f"duplicate {what} id '{item.id}'",

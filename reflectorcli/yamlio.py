@@ -94,7 +94,12 @@ def load_marked(path: str | os.PathLike[str], *, what: str = "file", example_key
         mark = exc.problem_mark or exc.context_mark
         line = mark.line + 1 if mark is not None else 1
         problem = exc.problem or "YAML syntax error"
-        ctx = f" ({exc.context})" if exc.context else ""
+        ctx = ""
+        if exc.context:
+            ctx = f" ({exc.context}"
+            if exc.context_mark is not None and mark is not None and exc.context_mark.line != mark.line:
+                ctx += f" that starts on line {exc.context_mark.line + 1}"
+            ctx += ")"
         raise InputError.single(
             file, f"YAML syntax error: {problem}{ctx}", line=line,
             hint="check indentation, colons and brackets on this line and the one above",
