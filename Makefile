@@ -16,6 +16,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
+	@mkdir -p out
 	$(BIN)/reflectorcli layout maps/paper-1m.yaml -o out/paper-1m.layout.yaml --plot out/paper-1m.svg
 
 test: $(STAMP)
