@@ -1,0 +1,603 @@
+"""Reflector detections -> association -> pose fix.
+
+A *detection* is the range and bearing from the lidar to a reflector's centre (bearing relative
+to the lidar's forward axis, counter-clockwise positive). A *fix* is the lidar's pose
+``(x, y, heading)`` in the map frame.
+
+Pipeline of :meth:`Localizer.locate_batch` (and of :meth:`Localizer.locate`, which is the same
+code on a batch of one), vectorised over scans and detections:
+
+1. **Coarse association, near first.** Each detection is projected into the map with the prior
+   (dead-reckoned) pose and matched to its nearest reflector through a KD-tree over the layout.
+   Only the nearest few detections take part, because a heading error of the prior displaces a
+   detection by ``range x error``: the gate grows with range and is capped below half the
+   reflector spacing so that a regular grid cannot alias. A detection whose second-nearest
+   reflector is inside the gate too is *ambiguous* and left out. Rigid distances then vote:
+   true associations keep the distances between detections equal to the distances between their
+   reflectors whatever the prior's error, false returns do not; the largest consistent group wins.
+2. **Coarse pose**: weighted 2-D Procrustes (closed form) on that group, one Gauss-Newton step for
+   its covariance.
+3. **Fine association**: every detection re-projected with the coarse pose and re-matched with a
+   gate from the measurement noise plus the coarse pose's propagated uncertainty; one detection
+   per reflector (the closer one wins).
+4. **Weighted least squares**: Gauss-Newton on ranges and bearings, weights ``1/sigma^2`` from the
+   lidar's noise, with residual gating (a detection whose normalised residual exceeds the 99.9 %
+   chi-square point of two degrees of freedom is dropped, worst first) so one false association
+   cannot pull the pose; covariance ``(J^T W J)^-1``.
+5. **Refusal** instead of a wrong answer: fewer than two associated reflectors, an ambiguous
+   association, residuals inconsistent with the noise (chi-square test of the whole fix), or a
+   fix farther from the prior than the association gate assumed (the prior was wrong).
+
+:func:`two_reflector_fix` is the paper's fix (METHOD.md section 3) exactly as written;
+:meth:`Localizer.paper_fix` applies it to the left/right reflector pair nearest ahead.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+from scipy.stats import chi2 as _chi2
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .layout import Layout
+    from .topology import LidarParams
+
+__all__ = [
+    "Fix",
+    "FixBatch",
+    "Localizer",
+    "two_reflector_fix",
+    "two_reflector_fix_sines",
+    "pad_scans",
+    "fisher_information",
+    "REASONS",
+]
+
+#: Refusal reasons, indexed by :attr:`FixBatch.code` (0 = ok).
+REASONS: tuple[str, ...] = (
+    "",
+    "fewer than two reflectors associated",
+    "ambiguous association",
+    "residuals inconsistent with the lidar noise",
+    "fix disagrees with the prior by more than the association gate (prior wrong?)",
+)
+_OK, _FEW, _AMBIG, _CHI2, _PRIOR = range(5)
+#: Significance of the chi-square tests (per-detection gating and whole-fix consistency).
+_ALPHA = 1e-3
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class Fix:
+    """One pose fix (or a refusal).
+
+    Attributes
+    ----------
+    ok : bool
+        True when the fix is trusted.
+    x, y, heading : float
+        Lidar pose in the map frame, heading in radians (NaN when not ok).
+    cov : ndarray, shape (3, 3)
+        Covariance of ``(x, y, heading)``; NaN-filled when not ok.
+    std_m : float
+        Square root of the largest eigenvalue of the 2x2 position covariance (NaN when not ok).
+    used : ndarray of int64
+        Indices of the reflectors the fix used, in detection order.
+    rejected : int
+        Detections matching nothing or gated out as false returns.
+    reason : str
+        ``""`` when ok, otherwise why the fix was refused.
+    assoc : ndarray of int64
+        Per detection: the reflector index it was associated with, or -1.
+    chi2 : float
+        Sum of squared normalised residuals of the used detections.
+    dof : int
+        Degrees of freedom of that sum (``2 * len(used) - 3``).
+    """
+
+    ok: bool
+    x: float
+    y: float
+    heading: float
+    cov: NDArray[np.float64]
+    std_m: float
+    used: NDArray[np.int64]
+    rejected: int
+    reason: str
+    assoc: NDArray[np.int64] = field(default_factory=lambda: np.zeros(0, np.int64))
+    chi2: float = float("nan")
+    dof: int = 0
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.heading)
+
+
+@dataclass(frozen=True, eq=False)
+class FixBatch:
+    """Fixes of many scans as arrays (struct of arrays); :meth:`fix` gives one :class:`Fix`.
+
+    ``pose`` is ``(S, 3)``, ``cov`` ``(S, 3, 3)``, ``assoc`` ``(S, N)`` (padded with -1),
+    ``code`` indexes :data:`REASONS`.
+    """
+
+    ok: NDArray[np.bool_]
+    pose: NDArray[np.float64]
+    cov: NDArray[np.float64]
+    std_m: NDArray[np.float64]
+    assoc: NDArray[np.int64]
+    n_det: NDArray[np.int64]
+    rejected: NDArray[np.int64]
+    code: NDArray[np.int64]
+    chi2: NDArray[np.float64]
+    dof: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return len(self.ok)
+
+    def reason(self, i: int) -> str:
+        return REASONS[int(self.code[i])]
+
+    def fix(self, i: int) -> Fix:
+        a = self.assoc[i, : int(self.n_det[i])]
+        ok = bool(self.ok[i])
+        x, y, h = (float(v) for v in self.pose[i])
+        return Fix(ok, x, y, h, self.cov[i].copy(), float(self.std_m[i]), a[a >= 0].astype(np.int64),
+                   int(self.rejected[i]), REASONS[int(self.code[i])], a.copy(), float(self.chi2[i]),
+                   int(self.dof[i]))
+
+    def fixes(self) -> list[Fix]:
+        return [self.fix(i) for i in range(len(self))]
+
+
+def pad_scans(scans: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Stack ``[(ranges, bearings), ...]`` of unequal lengths into ``(S, N)`` arrays padded with NaN."""
+    n = max((len(np.atleast_1d(r)) for r, _ in scans), default=0)
+    rng = np.full((len(scans), max(n, 1)), np.nan)
+    brg = np.full((len(scans), max(n, 1)), np.nan)
+    for i, (r, b) in enumerate(scans):
+        r = np.asarray(r, float).ravel()
+        rng[i, : len(r)] = r
+        brg[i, : len(r)] = np.asarray(b, float).ravel()
+    return rng, brg
+
+
+def _wrap(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+def two_reflector_fix(a_xy: ArrayLike, b_xy: ArrayLike, d1: float, alpha: float, d2: float,
+                      beta: float) -> tuple[float, float, float]:
+    """The paper's fix (METHOD.md section 3), exactly as written.
+
+    Reflectors A (left) and B (right) of the next grid line, with known map positions; measured
+    ranges ``d1 = AC``, ``d2 = BC`` and bearings ``alpha`` (to A), ``beta`` (to B) in radians,
+    counter-clockwise from the lidar's forward axis. In the frame of the grid line (x along the
+    road towards the line, ``A = (0, +w/2)``, ``B = (0, -w/2)``)::
+
+        y = (BC^2 - AC^2) / (2 w)        lateral offset of C (+ = left)
+        k = sqrt(AC^2 - (w/2 - y)^2)     distance still to go to the grid line
+        heading = bearing of A in the map - alpha
+
+    ``beta`` does not enter the formulas (the paper uses it in the law-of-sines variant, see
+    :func:`two_reflector_fix_sines`); it is kept in the signature because the paper measures it.
+    When noise makes ``AC^2 < (w/2 - y)^2`` the root is clipped at 0 (C on the grid line).
+
+    Returns
+    -------
+    (x, y, heading) of the lidar in the map frame, heading in radians.
+
+    Examples
+    --------
+    >>> x, y, h = two_reflector_fix((1, 0.5), (1, -0.5), math.hypot(2, 0.5), math.atan2(0.5, 2),
+    ...                             math.hypot(2, 0.5), math.atan2(-0.5, 2))
+    >>> round(x, 12), round(y, 12), round(h, 12)
+    (-1.0, 0.0, 0.0)
+    """
+    ax, ay = float(np.asarray(a_xy, float)[0]), float(np.asarray(a_xy, float)[1])
+    bx, by = float(np.asarray(b_xy, float)[0]), float(np.asarray(b_xy, float)[1])
+    w = math.hypot(ax - bx, ay - by)
+    # unit vector to the left of travel (B -> A) and the travel direction (left rotated by -90 deg)
+    lx, ly = (ax - bx) / w, (ay - by) / w
+    ux, uy = ly, -lx
+    yoff = (d2 * d2 - d1 * d1) / (2.0 * w)
+    k = math.sqrt(max(d1 * d1 - (w / 2.0 - yoff) ** 2, 0.0))
+    mx, my = (ax + bx) / 2.0, (ay + by) / 2.0
+    cx = mx - k * ux + yoff * lx
+    cy = my - k * uy + yoff * ly
+    heading = math.atan2(ay - cy, ax - cx) - alpha
+    heading = (heading + math.pi) % _TWO_PI - math.pi
+    return cx, cy, heading
+
+
+def two_reflector_fix_sines(a_xy: ArrayLike, b_xy: ArrayLike, d1: float, alpha: float, d2: float,
+                            beta: float) -> tuple[float, float, float]:
+    """The paper's Fig. 3 form of the same fix: law of sines for the angle at A, then Pythagoras.
+
+    The angle at the lidar is ``alpha - beta``; ``sin(angle A) = BC sin(C) / w``, with the obtuse
+    branch chosen when ``BC^2 > AC^2 + w^2``. Then ``l = AC cos(angle A)`` is the distance from A
+    to the foot of C on the grid line, ``y = w/2 - l``, ``k = AC sin(angle A)``. Agrees with
+    :func:`two_reflector_fix` on exact data (the tests check it).
+    """
+    ax, ay = float(np.asarray(a_xy, float)[0]), float(np.asarray(a_xy, float)[1])
+    bx, by = float(np.asarray(b_xy, float)[0]), float(np.asarray(b_xy, float)[1])
+    w = math.hypot(ax - bx, ay - by)
+    angle_c = float(_wrap(np.asarray(alpha - beta)))
+    s = max(-1.0, min(1.0, d2 * math.sin(angle_c) / w))
+    angle_a = math.asin(s)
+    if d2 * d2 > d1 * d1 + w * w:  # the angle at A is obtuse
+        angle_a = math.pi - angle_a
+    l_dist = d1 * math.cos(angle_a)
+    k = d1 * math.sin(angle_a)
+    yoff = w / 2.0 - l_dist
+    lx, ly = (ax - bx) / w, (ay - by) / w
+    ux, uy = ly, -lx
+    mx, my = (ax + bx) / 2.0, (ay + by) / 2.0
+    cx = mx - k * ux + yoff * lx
+    cy = my - k * uy + yoff * ly
+    heading = math.atan2(ay - cy, ax - cx) - alpha
+    heading = (heading + math.pi) % _TWO_PI - math.pi
+    return cx, cy, heading
+
+
+def fisher_information(pose: ArrayLike, reflectors_xy: ArrayLike, range_std_m: float,
+                       bearing_std_rad: float) -> NDArray[np.float64]:
+    """Fisher information of ``(x, y, heading)`` from range+bearing to ``reflectors_xy`` at ``pose``.
+
+    Its inverse is the Cramér-Rao bound of any unbiased fix with that measurement model.
+    """
+    p = np.asarray(pose, float)
+    q = np.asarray(reflectors_xy, float).reshape(-1, 2)
+    dx, dy = q[:, 0] - p[0], q[:, 1] - p[1]
+    r2 = dx * dx + dy * dy
+    r = np.sqrt(r2)
+    jr = np.stack([-dx / r, -dy / r, np.zeros_like(r)], 1)
+    jb = np.stack([dy / r2, -dx / r2, -np.ones_like(r)], 1)
+    return jr.T @ jr / range_std_m**2 + jb.T @ jb / bearing_std_rad**2
+
+
+class Localizer:
+    """Pose fixes against a fixed set of reflectors.
+
+    Parameters
+    ----------
+    reflectors_xy : array (R, 2)
+        Reflector centres in the map frame.
+    range_std_m, bearing_std_rad : float
+        The lidar's noise (1 sigma) on a reflector-centre range and bearing.
+    max_range_m : float
+        Detections farther than this are ignored (counted as rejected).
+    ids : sequence of str, optional
+        Reflector ids, for reports (:meth:`ids_of`).
+    prior_position_gate_m : float, optional
+        Largest position error of the prior that association tolerates. Default: 0.3 x the median
+        nearest-neighbour spacing of the reflectors (0.3 m on a 1 m grid).
+    prior_heading_gate_rad : float
+        Largest heading error of the prior that association tolerates (default 3 degrees).
+    coarse_count : int
+        How many of the nearest detections take part in the coarse association.
+    """
+
+    def __init__(self, reflectors_xy: ArrayLike, *, range_std_m: float, bearing_std_rad: float,
+                 max_range_m: float = 30.0, ids: Sequence[str] | None = None,
+                 prior_position_gate_m: float | None = None, prior_heading_gate_rad: float = math.radians(3.0),
+                 coarse_count: int = 10) -> None:
+        xy = np.ascontiguousarray(np.asarray(reflectors_xy, float).reshape(-1, 2))
+        if ids is not None and len(ids) != len(xy):
+            raise ValueError(f"{len(ids)} ids for {len(xy)} reflectors")
+        self.xy = xy
+        self.ids: tuple[str, ...] | None = tuple(ids) if ids is not None else None
+        # noise floors keep the weights finite for an ideal (noise-free) lidar
+        self.range_std = max(float(range_std_m), 1e-6)
+        self.bearing_std = max(float(bearing_std_rad), 1e-8)
+        self.max_range = float(max_range_m)
+        self.tree = cKDTree(xy) if len(xy) else None
+        if len(xy) >= 2:
+            d, _ = self.tree.query(xy, k=2)  # type: ignore[union-attr]
+            self.spacing = float(np.median(d[:, 1]))
+        else:
+            self.spacing = 1.0
+        self.position_gate = (0.3 * self.spacing if prior_position_gate_m is None
+                              else float(prior_position_gate_m))
+        self.heading_gate = float(prior_heading_gate_rad)
+        # coarse gates stay below half the spacing: a grid shifted by one spacing must not match
+        self.gate_cap = 0.45 * self.spacing
+        self.coarse_count = int(coarse_count)
+        self._chi2_gate = float(_chi2.ppf(1 - _ALPHA, 2))
+        self._chi2_table = np.concatenate([[np.inf], _chi2.ppf(1 - _ALPHA, np.arange(1, 4097))])
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_layout(cls, layout: Layout, lidar: LidarParams, **kw: Any) -> Localizer:
+        """A localizer over a layout's reflectors with the map's lidar noise and range."""
+        return cls(layout.xy, range_std_m=lidar.range_noise, bearing_std_rad=lidar.bearing_noise,
+                   max_range_m=lidar.max_range, ids=layout.ids, **kw)
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+    def ids_of(self, used: NDArray[np.int64]) -> list[str]:
+        """Reflector ids of indices (``R<index>`` when the localizer has no ids)."""
+        if self.ids is None:
+            return [f"R{int(k)}" for k in used]
+        return [self.ids[int(k)] for k in used]
+
+    # ------------------------------------------------------------------ one scan
+    def locate(self, prior: tuple[float, float, float] | ArrayLike, ranges: ArrayLike, bearings: ArrayLike) -> Fix:
+        """Fix from one scan: ``prior`` = dead-reckoned ``(x, y, heading rad)`` of the lidar,
+        ``ranges`` (m) and ``bearings`` (rad, CCW from the lidar's forward axis) of detections."""
+        r = np.asarray(ranges, float).reshape(1, -1)
+        b = np.asarray(bearings, float).reshape(1, -1)
+        if r.shape != b.shape:
+            raise ValueError(f"{r.shape[1]} ranges but {b.shape[1]} bearings")
+        return self.locate_batch(np.asarray(prior, float).reshape(1, 3), r, b).fix(0)
+
+    # ------------------------------------------------------------------ many scans
+    def locate_batch(self, priors: ArrayLike, ranges: ArrayLike, bearings: ArrayLike) -> FixBatch:
+        """Fixes of ``S`` scans at once: ``priors (S, 3)``, ``ranges``/``bearings`` ``(S, N)`` padded
+        with NaN (see :func:`pad_scans`). Same results as :meth:`locate` scan by scan."""
+        prior = np.asarray(priors, float).reshape(-1, 3)
+        rng = np.asarray(ranges, float)
+        brg = np.asarray(bearings, float)
+        if rng.ndim == 1:
+            rng, brg = rng.reshape(len(prior), -1), brg.reshape(len(prior), -1)
+        S, N = rng.shape
+        with np.errstate(invalid="ignore"):
+            valid = np.isfinite(rng) & np.isfinite(brg) & (rng > 0) & (rng <= self.max_range)
+        n_det = np.isfinite(rng).sum(1).astype(np.int64)
+        rng = np.where(valid, rng, 0.0)
+        brg = np.where(valid, brg, 0.0)
+        code = np.zeros(S, np.int64)
+        assoc = np.full((S, N), -1, np.int64)
+        pose = np.full((S, 3), np.nan)
+        cov = np.full((S, 3, 3), np.nan)
+        chi2 = np.full(S, np.nan)
+        dof = np.zeros(S, np.int64)
+        if S == 0 or N == 0 or self.tree is None or len(self.xy) < 2:
+            code[:] = _FEW
+            return self._result(code, pose, cov, assoc, n_det, chi2, dof)
+        sr2, sb2 = self.range_std**2, self.bearing_std**2
+        meas_var = sr2 + rng * rng * sb2  # (S, N) positional variance of a detection
+        px, py = rng * np.cos(brg), rng * np.sin(brg)  # detections in the lidar frame
+
+        # ---- 1. coarse association of the nearest detections with the prior
+        K = min(self.coarse_count, N)
+        key = np.where(valid, rng, np.inf)
+        near = np.argsort(key, axis=1, kind="stable")[:, :K] if K < N else np.broadcast_to(np.arange(N), (S, N))
+        rows = np.arange(S)[:, None]
+        cr, cpx, cpy, cvar = rng[rows, near], px[rows, near], py[rows, near], meas_var[rows, near]
+        cvalid = valid[rows, near]
+        mx, my = _to_map(prior, cpx, cpy)
+        gate = np.minimum(self.position_gate + cr * self.heading_gate + 3.0 * np.sqrt(cvar), self.gate_cap)
+        cidx, cm, camb = self._associate(mx, my, gate, cvalid)
+        cm &= ~camb
+        # rigid-distance consistency vote
+        dp = np.hypot(cpx[:, :, None] - cpx[:, None, :], cpy[:, :, None] - cpy[:, None, :])
+        qx, qy = self.xy[cidx, 0], self.xy[cidx, 1]
+        dq = np.hypot(qx[:, :, None] - qx[:, None, :], qy[:, :, None] - qy[:, None, :])
+        tol = 4.0 * np.sqrt(cvar[:, :, None] + cvar[:, None, :]) + 1e-3
+        cons = (np.abs(dp - dq) <= tol) & cm[:, :, None] & cm[:, None, :]
+        cons &= cidx[:, :, None] != cidx[:, None, :]
+        cons |= np.eye(K, dtype=bool)[None] & cm[:, :, None]
+        count = cons.sum(2)
+        best = np.argmax(count, 1)
+        nbest = count[np.arange(S), best]
+        inl = cons[np.arange(S), best]
+        # a second, disjoint group as large as the best one: the scan fits two places equally well
+        rival = np.where(inl | ~cm, 0, count).max(1)
+        ambig_coarse = (rival >= nbest) & (nbest >= 2)
+        few_coarse = nbest < 2
+        code[few_coarse] = np.where(camb[few_coarse].any(1), _AMBIG, _FEW)
+        code[ambig_coarse] = _AMBIG
+        live = code == _OK
+        # ---- 2. coarse pose: weighted Procrustes on the consistent group, then one GN step
+        w = np.where(inl & live[:, None], 1.0 / cvar, 0.0)
+        cpose = _procrustes(cpx, cpy, qx, qy, w, prior)
+        u_coarse = inl & live[:, None]
+        cpose, H, _ = self._gn_step(cpose, cr, _brg_of(cpx, cpy), qx, qy, u_coarse)
+        ccov = _inv3(H, live)
+        # ---- 3. fine association of every detection with the coarse pose
+        mx, my = _to_map(cpose, px, py)
+        pvar = ccov[:, 0, 0, None] + ccov[:, 1, 1, None] + rng * rng * ccov[:, 2, 2, None]
+        pvar = np.where(np.isfinite(pvar), pvar, np.inf)
+        gate = np.minimum(5.0 * np.sqrt(meas_var + pvar) + 1e-3, self.gate_cap)
+        idx, m, amb = self._associate(mx, my, gate, valid & live[:, None])
+        m &= ~amb
+        qx, qy = self.xy[idx, 0], self.xy[idx, 1]
+        # ---- 4. Gauss-Newton with residual gating, worst offender first, fixed number of rounds
+        p = cpose
+        used = m.copy()
+        for _ in range(3):
+            p, H, z = self._gn_step(p, rng, brg, qx, qy, used)
+            zz = np.where(used, z, -1.0)
+            worst = np.argmax(zz, 1)
+            bad = zz[np.arange(S), worst] > self._chi2_gate
+            used[np.arange(S)[bad], worst[bad]] = False
+            used &= ~(zz > 4.0 * self._chi2_gate)  # gross outliers all at once
+        for _ in range(2):
+            p, H, z = self._gn_step(p, rng, brg, qx, qy, used)
+        # the residuals at the final pose decide the chi-square test
+        _, H, z = self._gn_step(p, rng, brg, qx, qy, used, solve=False)
+        nused = used.sum(1)
+        chi2 = np.where(used, z, 0.0).sum(1)
+        dof = np.maximum(2 * nused - 3, 0)
+        live = code == _OK
+        few = live & (nused < 2)
+        code[few] = np.where(amb[few].any(1), _AMBIG, _FEW)
+        live = code == _OK
+        cov = _inv3(H, live & (nused >= 2))
+        thr = self._chi2_table[np.minimum(dof, len(self._chi2_table) - 1)]
+        code[live & (dof > 0) & (chi2 > thr)] = _CHI2
+        live = code == _OK
+        dpos = np.hypot(p[:, 0] - prior[:, 0], p[:, 1] - prior[:, 1])
+        dhead = np.abs(_wrap(p[:, 2] - prior[:, 2]))
+        pstd = np.sqrt(np.maximum(cov[:, 0, 0] + cov[:, 1, 1], 0.0))
+        hstd = np.sqrt(np.maximum(cov[:, 2, 2], 0.0))
+        wrong_prior = live & ((dpos > self.position_gate + 3 * pstd) | (dhead > self.heading_gate + 3 * hstd))
+        code[wrong_prior] = _PRIOR
+        assoc = np.where(used, idx, -1)
+        p = p.copy()
+        p[:, 2] = _wrap(p[:, 2])
+        return self._result(code, p, cov, assoc, n_det, chi2, dof)
+
+    # ------------------------------------------------------------------ the paper's fix
+    def paper_fix(self, prior: ArrayLike, ranges: ArrayLike, bearings: ArrayLike, *,
+                  fix: Fix | None = None) -> Fix:
+        """The paper's two-reflector fix on a scan: associate as :meth:`locate` does, then take the
+        nearest associated reflector ahead on the left (bearing in (0, 90) deg) as A and the nearest
+        ahead on the right (bearing in (-90, 0) deg) as B. Refused when either is missing."""
+        r = np.asarray(ranges, float).ravel()
+        b = np.asarray(bearings, float).ravel()
+        f = fix if fix is not None else self.locate(prior, r, b)
+        a = f.assoc
+        nan3 = np.full((3, 3), np.nan)
+        if not f.ok and f.reason != REASONS[_CHI2]:
+            return Fix(False, math.nan, math.nan, math.nan, nan3, math.nan, np.zeros(0, np.int64),
+                       f.rejected, f.reason, a)
+        ahead = (a >= 0) & (np.abs(b) < math.pi / 2)
+        left = np.flatnonzero(ahead & (b > 0))
+        right = np.flatnonzero(ahead & (b < 0))
+        if len(left) == 0 or len(right) == 0:
+            return Fix(False, math.nan, math.nan, math.nan, nan3, math.nan, np.zeros(0, np.int64),
+                       int((a < 0).sum()), "no reflector pair ahead (left and right)", a)
+        i = left[np.argmin(r[left])]
+        j = right[np.argmin(r[right])]
+        x, y, h = two_reflector_fix(self.xy[a[i]], self.xy[a[j]], r[i], b[i], r[j], b[j])
+        used = np.array([a[i], a[j]], np.int64)
+        return Fix(True, x, y, h, nan3, math.nan, used, int((a < 0).sum()), "", a)
+
+    # ------------------------------------------------------------------ internals
+    def _associate(self, mx: NDArray[np.float64], my: NDArray[np.float64], gate: NDArray[np.float64],
+                   valid: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
+        """Nearest reflector of each projected detection within its gate; one detection per
+        reflector (the nearer wins); ``amb`` marks detections with two reflectors inside the gate."""
+        S, N = mx.shape
+        idx = np.zeros((S, N), np.int64)
+        m = np.zeros((S, N), bool)
+        amb = np.zeros((S, N), bool)
+        sel = np.flatnonzero(valid.ravel())
+        if len(sel) == 0:
+            return idx, m, amb
+        pts = np.stack([mx.ravel()[sel], my.ravel()[sel]], 1)
+        g = gate.ravel()[sel]
+        d, k = self.tree.query(pts, k=2, distance_upper_bound=float(g.max()) * (1 + 1e-9))  # type: ignore[union-attr]
+        hit = d[:, 0] <= g
+        k0 = np.where(hit, k[:, 0], 0)
+        flat_idx = idx.ravel()
+        flat_m = m.ravel()
+        flat_amb = amb.ravel()
+        flat_idx[sel] = k0
+        flat_m[sel] = hit
+        flat_amb[sel] = hit & (d[:, 1] <= g)
+        # one detection per reflector: among hits on the same reflector in one scan keep the nearest
+        hs = sel[hit]
+        if len(hs) > 1:
+            scan = hs // N
+            dist = d[hit, 0]
+            order = np.lexsort((dist, k0[hit], scan))
+            s_sorted, k_sorted = scan[order], k0[hit][order]
+            dup = np.zeros(len(order), bool)
+            dup[1:] = (s_sorted[1:] == s_sorted[:-1]) & (k_sorted[1:] == k_sorted[:-1])
+            flat_m[hs[order[dup]]] = False
+        return flat_idx.reshape(S, N), flat_m.reshape(S, N), flat_amb.reshape(S, N)
+
+    def _gn_step(self, p: NDArray[np.float64], rng: NDArray[np.float64], brg: NDArray[np.float64],
+                 qx: NDArray[np.float64], qy: NDArray[np.float64], used: NDArray[np.bool_],
+                 solve: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """One Gauss-Newton step on range+bearing residuals; returns (new pose, J^T W J, z) where
+        ``z`` is each detection's squared normalised residual at the *input* pose."""
+        wr = used / self.range_std**2
+        wb = used / self.bearing_std**2
+        dx = qx - p[:, 0, None]
+        dy = qy - p[:, 1, None]
+        r2 = dx * dx + dy * dy
+        r2 = np.where(r2 > 1e-12, r2, 1e-12)
+        rr = np.sqrt(r2)
+        er = rng - rr
+        eb = _wrap(brg - np.arctan2(dy, dx) + p[:, 2, None])
+        z = er * er / self.range_std**2 + eb * eb / self.bearing_std**2
+        a = wr / r2
+        c = wb / (r2 * r2)
+        H = np.empty((len(p), 3, 3))
+        H[:, 0, 0] = (a * dx * dx + c * dy * dy).sum(1)
+        H[:, 0, 1] = H[:, 1, 0] = ((a - c) * dx * dy).sum(1)
+        H[:, 1, 1] = (a * dy * dy + c * dx * dx).sum(1)
+        wbr = wb / r2
+        H[:, 0, 2] = H[:, 2, 0] = -(wbr * dy).sum(1)
+        H[:, 1, 2] = H[:, 2, 1] = (wbr * dx).sum(1)
+        H[:, 2, 2] = wb.sum(1)
+        if not solve:
+            return p, H, z
+        ger = wr * er / rr
+        geb = wbr * eb
+        g = np.stack([(-ger * dx + geb * dy).sum(1), (-ger * dy - geb * dx).sum(1), -(wb * eb).sum(1)], 1)
+        ok = used.sum(1) >= 2
+        Hs = np.where(ok[:, None, None], H, np.eye(3))
+        try:
+            step = np.linalg.solve(Hs, np.where(ok[:, None], g, 0.0)[:, :, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            step = np.einsum("sij,sj->si", np.linalg.pinv(Hs), np.where(ok[:, None], g, 0.0))
+        step = np.where(np.isfinite(step), step, 0.0)
+        return p + step, H, z
+
+    def _result(self, code: NDArray[np.int64], pose: NDArray[np.float64], cov: NDArray[np.float64],
+                assoc: NDArray[np.int64], n_det: NDArray[np.int64], chi2: NDArray[np.float64],
+                dof: NDArray[np.int64]) -> FixBatch:
+        ok = code == _OK
+        pose = np.where(ok[:, None], pose, np.nan)
+        cov = np.where(ok[:, None, None], cov, np.nan)
+        pos = cov[:, :2, :2]
+        # largest eigenvalue of a symmetric 2x2 in closed form
+        tr = pos[:, 0, 0] + pos[:, 1, 1]
+        det = pos[:, 0, 0] * pos[:, 1, 1] - pos[:, 0, 1] ** 2
+        lam = tr / 2 + np.sqrt(np.maximum(tr * tr / 4 - det, 0.0))
+        std = np.sqrt(np.maximum(lam, 0.0))
+        rejected = n_det - (assoc >= 0).sum(1)
+        return FixBatch(ok, pose, cov, std, assoc, n_det, rejected.astype(np.int64), code, chi2, dof)
+
+
+def _to_map(pose: NDArray[np.float64], px: NDArray[np.float64],
+            py: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    c, s = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]
+    return pose[:, 0, None] + c * px - s * py, pose[:, 1, None] + s * px + c * py
+
+
+def _brg_of(px: NDArray[np.float64], py: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.arctan2(py, px)
+
+
+def _procrustes(px: NDArray[np.float64], py: NDArray[np.float64], qx: NDArray[np.float64],
+                qy: NDArray[np.float64], w: NDArray[np.float64], fallback: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Weighted rigid fit map = R(theta) lidar + t, per scan, closed form."""
+    sw = w.sum(1)
+    ok = sw > 0
+    sw = np.where(ok, sw, 1.0)
+    pmx, pmy = (w * px).sum(1) / sw, (w * py).sum(1) / sw
+    qmx, qmy = (w * qx).sum(1) / sw, (w * qy).sum(1) / sw
+    ax, ay = px - pmx[:, None], py - pmy[:, None]
+    bx, by = qx - qmx[:, None], qy - qmy[:, None]
+    sin_t = (w * (ax * by - ay * bx)).sum(1)
+    cos_t = (w * (ax * bx + ay * by)).sum(1)
+    th = np.arctan2(sin_t, cos_t)
+    c, s = np.cos(th), np.sin(th)
+    tx = qmx - (c * pmx - s * pmy)
+    ty = qmy - (s * pmx + c * pmy)
+    out = np.stack([tx, ty, th], 1)
+    return np.where(ok[:, None], out, fallback)
+
+
+def _inv3(H: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.float64]:
+    out = np.full(H.shape, np.nan)
+    if ok.any():
+        with np.errstate(all="ignore"):
+            try:
+                out[ok] = np.linalg.inv(H[ok])
+            except np.linalg.LinAlgError:
+                out[ok] = np.linalg.pinv(H[ok])
+    return out
