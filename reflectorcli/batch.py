@@ -1,0 +1,736 @@
+"""Monte Carlo runs of one mission: the execution engine, the per-run records and their statistics.
+
+Run ``i`` of a batch uses seed ``mission seed + i``. When the mission declares
+``batch: {randomize: {dotted.path: [low, high]}}``, each run draws its disturbance levels from a
+:class:`numpy.random.Generator` seeded by *that run's* seed (on a stream of its own, so the draws
+do not share random numbers with the simulator), so a run's inputs, and therefore its result,
+do not depend on which process, machine or order executes it.
+
+The engine is small on purpose: an :class:`Executor` maps a picklable function ``fn(payload,
+task)`` over tasks and yields each outcome as it completes. The payload (the loaded mission) is
+shipped once per worker, not once per task. Three executors exist:
+
+* :class:`SerialExecutor` - in this process (``--workers 1``);
+* :class:`PoolExecutor` - a local process pool (the default, all cores); a worker that dies is
+  survived: the runs it may have held are retried one at a time, in isolation, and only the run
+  that kills its worker again is reported failed;
+* :class:`DaskExecutor` - a ``dask.distributed`` cluster (``--scheduler tcp://HOST:PORT``).
+
+A run that raises is recorded as failed with its seed and the error; it never stops the batch.
+:func:`run_batch` stops early, keeping every finished run, when the caller's callback or the
+user (Ctrl-C) interrupts it. :class:`RunCsv` writes one row per run as runs complete, and the
+final, index-ordered file atomically.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import multiprocessing
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from .errors import UsageError
+from .yamlio import atomic_write
+
+__all__ = [
+    "DRAW_STREAM",
+    "RunTask",
+    "RunRecord",
+    "Outcome",
+    "Executor",
+    "SerialExecutor",
+    "PoolExecutor",
+    "DaskExecutor",
+    "make_executor",
+    "default_workers",
+    "randomize_spec",
+    "draw_overrides",
+    "plan_runs",
+    "simulate_task",
+    "run_batch",
+    "BatchResult",
+    "aggregate",
+    "percentiles",
+    "RunCsv",
+    "CSV_COLUMNS",
+    "STUDIES",
+    "Study",
+    "study_levels",
+]
+
+#: Second word of the seed sequence of the disturbance draws: the draws of run ``i`` come from
+#: ``default_rng([seed_i, DRAW_STREAM])``, a stream the simulator (seeded by ``seed_i`` alone)
+#: does not use.
+DRAW_STREAM = 0x62617463  # "batc"
+
+
+# ============================================================================ tasks and records
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One simulation to do: run ``index`` of a batch, its seed and its mission overrides."""
+
+    index: int
+    seed: int
+    #: dotted mission paths -> values, sorted by path (so the task pickles and compares stably)
+    overrides: tuple[tuple[str, Any], ...] = ()
+    scheme: str | None = None
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """What one run produced: the ``run --json`` summary, or the error it raised."""
+
+    index: int
+    seed: int
+    overrides: tuple[tuple[str, Any], ...]
+    summary: dict[str, Any] | None
+    error: str | None = None
+    #: wall-clock time of the run in its worker (never part of the statistics)
+    wall_time_s: float = 0.0
+
+    @property
+    def failed(self) -> bool:
+        """The run raised (or its worker died): it has no summary."""
+        return self.summary is None
+
+    @property
+    def ok(self) -> bool:
+        """The run reached every goal and stayed on the road."""
+        if self.summary is None:
+            return False
+        return bool(self.summary.get("reached_goal")) and bool(self.summary.get("on_road", True))
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """One completed task as an executor reports it: its position in the task list and its
+    value, or the exception that prevented it (a dead worker, a lost connection)."""
+
+    position: int
+    value: Any = None
+    error: BaseException | None = None
+
+
+# ================================================================================== executors
+
+
+class Executor(Protocol):
+    """Runs ``fn(payload, task)`` for every task and yields :class:`Outcome` as they complete.
+
+    ``fn`` must be a module-level (picklable) function; ``payload`` is shipped to each worker
+    once. Closing the iterator early (``break``, an exception, Ctrl-C) cancels what has not run.
+    """
+
+    workers: int
+    name: str
+
+    def map_unordered(self, fn: Callable[[Any, Any], Any], payload: Any,
+                      tasks: Sequence[Any]) -> Iterator[Outcome]: ...
+
+    def close(self) -> None: ...
+
+
+class SerialExecutor:
+    """Everything in this process, in task order (``--workers 1``)."""
+
+    workers = 1
+    name = "serial"
+
+    def map_unordered(self, fn: Callable[[Any, Any], Any], payload: Any,
+                      tasks: Sequence[Any]) -> Iterator[Outcome]:
+        for k, task in enumerate(tasks):
+            try:
+                yield Outcome(k, fn(payload, task))
+            except Exception as exc:  # fn should catch its own errors; this is the last line
+                yield Outcome(k, error=exc)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> SerialExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# The payload a pool worker received at start-up (set by _init_worker in the worker process).
+_WORKER_PAYLOAD: Any = None
+
+
+def _init_worker(payload: Any) -> None:
+    global _WORKER_PAYLOAD
+    _WORKER_PAYLOAD = payload
+    # Ctrl-C reaches the whole process group; only the parent decides what to do with it, so
+    # workers ignore it and are terminated by the parent when the batch is abandoned.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _call_in_worker(fn: Callable[[Any, Any], Any], task: Any) -> Any:
+    return fn(_WORKER_PAYLOAD, task)
+
+
+def default_workers() -> int:
+    """All cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class PoolExecutor:
+    """A local process pool of ``workers`` processes.
+
+    Workers are forked when this process has no other threads (fast: they inherit the loaded
+    modules and the payload without pickling), else started from a fork server (safe with
+    threads). A worker that dies breaks the pool: the pool is rebuilt, the runs that were in
+    flight are retried one by one in a fresh single-worker pool - a run that kills that worker
+    too is reported as failed - and the rest continue.
+    """
+
+    name = "pool"
+
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise UsageError(f"--workers must be at least 1, not {workers}")
+        self.workers = workers
+        self._pool: ProcessPoolExecutor | None = None
+        self._payload: Any = None
+
+    def _context(self) -> multiprocessing.context.BaseContext:
+        method = "fork" if threading.active_count() == 1 and os.name == "posix" else None
+        if method is None:
+            method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+        return multiprocessing.get_context(method)
+
+    def _new_pool(self, payload: Any, workers: int) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=workers, mp_context=self._context(),
+                                   initializer=_init_worker, initargs=(payload,))
+
+    def start(self, payload: Any) -> None:
+        """Start the workers now (before e.g. a progress-bar thread exists, so they can fork)."""
+        if self._pool is not None and self._payload is payload:
+            return
+        self.close()
+        self._payload = payload
+        self._pool = self._new_pool(payload, self.workers)
+        # a no-op per worker makes the processes exist now, not at the first real task
+        for f in [self._pool.submit(int) for _ in range(self.workers)]:
+            f.result()
+
+    def map_unordered(self, fn: Callable[[Any, Any], Any], payload: Any,
+                      tasks: Sequence[Any]) -> Iterator[Outcome]:
+        self.start(payload)
+        remaining = list(range(len(tasks)))
+        while remaining:
+            assert self._pool is not None
+            pool = self._pool
+            futures: dict[Future[Any], int] = {pool.submit(_call_in_worker, fn, tasks[k]): k for k in remaining}
+            pending = set(futures)
+            broken = False
+            try:
+                while pending:
+                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                    for f in sorted(done, key=lambda f: futures[f]):
+                        try:
+                            value = f.result()
+                        except BrokenProcessPool:
+                            broken = True
+                            continue
+                        except Exception as exc:
+                            remaining.remove(futures[f])
+                            yield Outcome(futures[f], error=exc)
+                            continue
+                        remaining.remove(futures[f])
+                        yield Outcome(futures[f], value)
+                    if broken:
+                        break
+            except BaseException:
+                self._abandon()
+                raise
+            if not broken:
+                return
+            # Which task killed its worker is unknown. The pool hands tasks out in submission
+            # order, at most 2 x workers + 1 at a time (running + queued), so the culprit is
+            # among the first that many unfinished ones: retry those alone, one by one.
+            self._abandon()
+            for k in remaining[: 2 * self.workers + 1]:
+                yield self._isolated(fn, payload, tasks[k], k)
+                remaining.remove(k)
+            self._pool = self._new_pool(payload, self.workers)
+
+    def _isolated(self, fn: Callable[[Any, Any], Any], payload: Any, task: Any, k: int) -> Outcome:
+        pool = self._new_pool(payload, 1)
+        try:
+            return Outcome(k, pool.submit(_call_in_worker, fn, task).result())
+        except BrokenProcessPool:
+            return Outcome(k, error=RuntimeError("the worker process running this run died "
+                                                 "(crash or out of memory)"))
+        except Exception as exc:
+            return Outcome(k, error=exc)
+        except BaseException:
+            _terminate(pool)
+            raise
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    def _abandon(self) -> None:
+        """Stop now: cancel what has not started and end the workers still running a task."""
+        if self._pool is not None:
+            _terminate(self._pool)
+            self._pool = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+        self._payload = None
+
+    def __enter__(self) -> PoolExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if exc and exc[0] is not None:
+            self._abandon()
+        self.close()
+
+
+def _terminate(pool: ProcessPoolExecutor) -> None:
+    # ProcessPoolExecutor has no public way to stop a running task; the worker processes are
+    # ours, so end them by their handles (never by name), then reap the pool.
+    procs = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        if p.is_alive():
+            p.terminate()
+    for p in procs:
+        p.join(timeout=5)
+
+
+class DaskExecutor:
+    """Runs on a ``dask.distributed`` cluster: ``address`` of its scheduler (``tcp://HOST:PORT``).
+
+    The mission is scattered to every worker once; each run is one task. Results are the same
+    as locally because every run carries its own seed and overrides.
+    """
+
+    name = "dask"
+
+    def __init__(self, address: str, *, timeout_s: float = 10.0) -> None:
+        try:
+            from dask.distributed import Client
+        except ImportError:  # pragma: no cover - dask is a dependency
+            raise UsageError("--scheduler needs dask.distributed, which is not installed",
+                             hint="pip install 'dask[distributed]'") from None
+        if not address or ("://" not in address and ":" not in address):
+            raise UsageError(f"scheduler address '{address}' is not of the form tcp://HOST:PORT")
+        try:
+            self._client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise UsageError(f"cannot connect to the Dask scheduler at {address}: {exc}",
+                             hint="start one with 'dask scheduler' and 'dask worker ADDRESS', or drop --scheduler") from None
+        self.address = address
+        info = self._client.scheduler_info()
+        nthreads = sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values())
+        self.workers = max(1, nthreads)
+        self._scattered: tuple[Any, Any] | None = None
+
+    def map_unordered(self, fn: Callable[[Any, Any], Any], payload: Any,
+                      tasks: Sequence[Any]) -> Iterator[Outcome]:
+        from dask.distributed import as_completed
+
+        if self._scattered is None or self._scattered[0] is not payload:
+            self._scattered = (payload, self._client.scatter(payload, broadcast=True, hash=False))
+        remote = self._scattered[1]
+        futures = [self._client.submit(fn, remote, t, pure=False) for t in tasks]
+        position = {f.key: k for k, f in enumerate(futures)}
+        try:
+            for f in as_completed(futures):
+                k = position[f.key]
+                try:
+                    value = f.result()
+                except Exception as exc:  # a killed worker, a lost connection
+                    yield Outcome(k, error=exc)
+                else:
+                    yield Outcome(k, value)
+                f.release()
+        finally:
+            unfinished = [f for f in futures if not f.done()]
+            if unfinished:
+                self._client.cancel(unfinished)
+
+    def close(self) -> None:
+        self._scattered = None
+        self._client.close()
+
+    def __enter__(self) -> DaskExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def make_executor(workers: int | None = None, scheduler: str | None = None) -> SerialExecutor | PoolExecutor | DaskExecutor:
+    """The executor the command line asks for: Dask when ``scheduler`` is given, else a local
+    pool of ``workers`` processes (default: all cores), or this process for one worker."""
+    if scheduler:
+        return DaskExecutor(scheduler)
+    n = default_workers() if workers is None else workers
+    if n < 1:
+        raise UsageError(f"--workers must be at least 1, not {n}")
+    return SerialExecutor() if n == 1 else PoolExecutor(n)
+
+
+# ============================================================================= what each run does
+
+
+def randomize_spec(mission: Any) -> dict[str, tuple[float, float]]:
+    """The mission's ``batch.randomize`` ranges, ``{dotted path: (low, high)}`` sorted by path."""
+    spec = getattr(mission, "spec", None)
+    section = getattr(spec, "batch", None)
+    ranges = getattr(section, "randomize", None) if section is not None else None
+    if not ranges:
+        return {}
+    out: dict[str, tuple[float, float]] = {}
+    for path in sorted(ranges):
+        value = ranges[path]
+        if hasattr(value, "low") and hasattr(value, "high"):
+            lo, hi = value.low, value.high
+        else:
+            lo, hi = value
+        out[str(path)] = (float(lo), float(hi))
+    return out
+
+
+def draw_overrides(ranges: Mapping[str, tuple[float, float]], seed: int) -> tuple[tuple[str, Any], ...]:
+    """One run's disturbance levels: uniform in each range, from a Generator seeded by the run's
+    seed, paths in sorted order (so the draws do not depend on the order the file lists them).
+
+    >>> draw_overrides({"b": (0.0, 1.0), "a": (2.0, 2.0)}, 7) == draw_overrides({"a": (2.0, 2.0), "b": (0.0, 1.0)}, 7)
+    True
+    """
+    if not ranges:
+        return ()
+    rng = np.random.default_rng([int(seed), DRAW_STREAM])
+    return tuple((path, float(rng.uniform(lo, hi)) if hi > lo else float(lo))
+                 for path, (lo, hi) in sorted(ranges.items()))
+
+
+def plan_runs(base_seed: int, runs: int, *, ranges: Mapping[str, tuple[float, float]] | None = None,
+              fixed: Mapping[str, Any] | None = None, scheme: str | None = None,
+              first_index: int = 0) -> list[RunTask]:
+    """The tasks of a batch: run ``i`` has seed ``base_seed + i``, its own random draws, and the
+    ``fixed`` overrides (which win over a drawn value of the same path)."""
+    if runs < 1:
+        raise UsageError(f"--runs must be at least 1, not {runs}")
+    fixed = dict(fixed or {})
+    free = {p: r for p, r in (ranges or {}).items() if p not in fixed}
+    tasks = []
+    for i in range(first_index, first_index + runs):
+        seed = int(base_seed) + i
+        over = dict(draw_overrides(free, seed))
+        over.update(fixed)
+        tasks.append(RunTask(i, seed, tuple(sorted(over.items())), scheme))
+    return tasks
+
+
+def simulate_task(mission: Any, task: RunTask) -> RunRecord:
+    """Run one task in the simulator; an exception becomes a failed record, never escapes.
+
+    Module level, so it pickles to process pools and Dask workers.
+    """
+    t0 = time.perf_counter()
+    try:
+        from .sim import simulate
+
+        m = mission.with_overrides(dict(task.overrides)) if task.overrides else mission
+        result = simulate(m, seed=task.seed, scheme=task.scheme)
+        summary = result.summary()
+    except Exception as exc:
+        return RunRecord(task.index, task.seed, task.overrides, None, _describe_error(exc),
+                         time.perf_counter() - t0)
+    return RunRecord(task.index, task.seed, task.overrides, summary, None, time.perf_counter() - t0)
+
+
+def _describe_error(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    first = text[0] if text else ""
+    return f"{type(exc).__name__}: {first}" if first else type(exc).__name__
+
+
+# ==================================================================================== the batch
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """Every finished run of a batch, in index order, and whether the batch was cut short."""
+
+    records: tuple[RunRecord, ...]
+    planned: int
+    interrupted: bool
+    wall_time_s: float
+    executor: str = "serial"
+    workers: int = 1
+
+    def stats(self) -> dict[str, Any]:
+        """The CONTRACT ``batch --json`` object."""
+        return aggregate(self.records, planned=self.planned, interrupted=self.interrupted,
+                         wall_time_s=self.wall_time_s)
+
+
+def run_batch(mission: Any, tasks: Sequence[RunTask], *, executor: Any,
+              fn: Callable[[Any, Any], Any] = simulate_task,
+              on_record: Callable[[RunRecord], None] | None = None) -> BatchResult:
+    """Execute ``tasks`` on ``executor``; call ``on_record`` for each run as it completes.
+
+    A run that raises is a failed :class:`RunRecord` (with its seed and error), not the end of
+    the batch. Ctrl-C (or ``on_record`` raising :class:`KeyboardInterrupt`) stops the batch:
+    what has not run is cancelled, and the result holds every finished run with
+    ``interrupted=True``.
+    """
+    t0 = time.perf_counter()
+    done: dict[int, RunRecord] = {}
+    interrupted = False
+    stream = executor.map_unordered(fn, mission, list(tasks))
+    try:
+        for outcome in stream:
+            task = tasks[outcome.position]
+            if outcome.error is not None:
+                rec = RunRecord(task.index, task.seed, task.overrides, None, _describe_error(outcome.error))
+            else:
+                rec = outcome.value
+            done[task.index] = rec
+            if on_record is not None:
+                on_record(rec)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        try:
+            stream.close()
+        except KeyboardInterrupt:  # a second Ctrl-C while cancelling
+            interrupted = True
+    records = tuple(done[k] for k in sorted(done))
+    return BatchResult(records, len(tasks), interrupted, time.perf_counter() - t0,
+                       getattr(executor, "name", "?"), int(getattr(executor, "workers", 1)))
+
+
+# ================================================================================== statistics
+
+
+def percentiles(values: Iterable[float]) -> dict[str, float | None]:
+    """``{"p50", "p95", "max"}`` of the finite values (None when there are none)."""
+    arr = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if arr.size == 0:
+        return {"p50": None, "p95": None, "max": None}
+    p50, p95 = np.percentile(arr, [50, 95])
+    return {"p50": float(p50), "p95": float(p95), "max": float(arr.max())}
+
+
+def _get(summary: Mapping[str, Any], dotted: str) -> Any:
+    value: Any = summary
+    for part in dotted.split("."):
+        if not isinstance(value, Mapping) or part not in value:
+            return None
+        value = value[part]
+    return value
+
+
+def _num(v: Any) -> float | None:
+    if isinstance(v, bool) or v is None:
+        return None if v is None else float(v)
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def aggregate(records: Sequence[RunRecord], *, planned: int | None = None, interrupted: bool = False,
+              wall_time_s: float = 0.0) -> dict[str, Any]:
+    """Statistics of finished runs (CONTRACT ``batch --json``; extra fields added).
+
+    ``ok`` counts runs that reached every goal on the road; ``failed`` is every other finished
+    run, including ``errors`` (runs that raised; listed with their seeds). Percentiles are over
+    the runs that produced a summary. Only ``wall_time_s`` depends on the wall clock.
+    """
+    records = sorted(records, key=lambda r: r.index)
+    summaries = [r.summary for r in records if r.summary is not None]
+    ok = sum(r.ok for r in records)
+
+    def col(path: str) -> list[float]:
+        return [v for v in (_num(_get(s, path)) for s in summaries) if v is not None]
+
+    mism = col("localization.mismatch_events")
+    n = len(records)
+    return {
+        "runs": n,
+        "ok": ok,
+        "failed": n - ok,
+        "cross_track_rms_m": percentiles(col("tracking.cross_track_rms_m")),
+        "position_rms_m": percentiles(col("localization.position_rms_m")),
+        "mismatch_events": {"mean": float(np.mean(mism)) if mism else None,
+                            "max": float(max(mism)) if mism else None},
+        "wall_time_s": float(wall_time_s),
+        "planned": planned if planned is not None else n,
+        "interrupted": bool(interrupted),
+        "success_rate": ok / n if n else None,
+        "cross_track_max_m": percentiles(col("tracking.cross_track_max_m")),
+        "final_position_error_m": percentiles(col("final_position_error_m")),
+        "recalibrations": {"mean": _mean(col("localization.recalibrations"))},
+        "seeds": [records[0].seed, records[-1].seed] if records else [],
+        "errors": [{"index": r.index, "seed": r.seed, "error": r.error} for r in records if r.failed],
+        "not_ok": [{"index": r.index, "seed": r.seed} for r in records if not r.failed and not r.ok],
+    }
+
+
+def _mean(values: Sequence[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+# ===================================================================================== per-run CSV
+
+#: Columns of the per-run CSV, then one column per randomised or swept mission path.
+CSV_COLUMNS = (
+    "index", "seed", "ok", "error", "reached_goal", "on_road", "scheme", "sim_time_s", "distance_m",
+    "tracking.cross_track_rms_m", "tracking.cross_track_max_m", "tracking.cross_track_p95_m",
+    "tracking.straight_mean_m", "tracking.heading_rms_deg",
+    "localization.fixes", "localization.position_rms_m", "localization.false_rejected",
+    "localization.mismatch_events", "localization.recalibrations", "localization.slowdowns",
+    "final_position_error_m",
+)
+
+
+def _cell(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ""
+    return str(v)
+
+
+class RunCsv:
+    """The per-run CSV: rows appended to ``.NAME.partial`` beside the target as runs complete
+    (flushed, so a killed batch leaves its finished runs on disk), then :meth:`finish` writes
+    the whole file in run order atomically and removes the partial file.
+
+    Wall-clock times are left out, so the file is the same bytes whoever executed the runs.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], override_paths: Sequence[str] = ()) -> None:
+        self.path = Path(path)
+        self.override_paths = tuple(override_paths)
+        self.columns = (*CSV_COLUMNS, *self.override_paths)
+        self.partial = self.path.with_name(f".{self.path.name}.partial")
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh: io.TextIOWrapper | None = open(self.partial, "w", encoding="utf-8", newline="")
+        self._writer = csv.writer(self._fh, lineterminator="\n")
+        self._writer.writerow(self.columns)
+        self._fh.flush()
+
+    def row(self, rec: RunRecord) -> list[str]:
+        s = rec.summary or {}
+        over = dict(rec.overrides)
+        values: list[Any] = [rec.index, rec.seed, rec.ok, rec.error]
+        values += [_get(s, c) for c in CSV_COLUMNS[4:]]
+        values += [over.get(p) for p in self.override_paths]
+        return [_cell(v) for v in values]
+
+    def add(self, rec: RunRecord) -> None:
+        """Append one finished run to the partial file."""
+        if self._fh is None:
+            raise ValueError("RunCsv already finished")
+        self._writer.writerow(self.row(rec))
+        self._fh.flush()
+
+    def render(self, records: Iterable[RunRecord]) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(self.columns)
+        for rec in sorted(records, key=lambda r: r.index):
+            w.writerow(self.row(rec))
+        return buf.getvalue()
+
+    def finish(self, records: Iterable[RunRecord]) -> None:
+        """Write the final file (runs in index order) atomically; drop the partial file."""
+        self.close()
+        atomic_write(self.path, self.render(records))
+        try:
+            self.partial.unlink()
+        except FileNotFoundError:
+            pass
+
+    def close(self) -> None:
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+
+# ================================================================================ built-in studies
+
+
+@dataclass(frozen=True)
+class Study:
+    """A sweep of one disturbance: the mission path it sets and the default levels."""
+
+    name: str
+    path: str
+    levels: tuple[float, ...]
+    label: str
+
+
+#: Built-in robustness studies (``batch --study NAME``).
+STUDIES: dict[str, Study] = {
+    "sunlight": Study("sunlight", "disturbances.sunlight_scale", (0.0, 1.0, 2.0, 4.0, 8.0),
+                      "sunlight scale (x the map's false returns per scan)"),
+    "mechanical": Study("mechanical", "vehicle.wheel_radius_mismatch", (0.0, 0.005, 0.01, 0.02, 0.04),
+                        "wheel-radius mismatch (right wheel, relative)"),
+}
+
+
+def study_levels(name: str, levels: Sequence[float] | None = None) -> tuple[Study, tuple[float, ...]]:
+    """The study called ``name`` and its levels (``levels`` replaces the defaults)."""
+    if name not in STUDIES:
+        from .errors import did_you_mean
+
+        guess = did_you_mean(name, STUDIES)
+        raise UsageError(f"unknown study '{name}'",
+                         hint=f"did you mean '{guess}'?" if guess else f"use one of {', '.join(STUDIES)}")
+    study = STUDIES[name]
+    chosen = tuple(float(v) for v in levels) if levels else study.levels
+    if not chosen:
+        raise UsageError("a study needs at least one level")
+    for v in chosen:
+        if not math.isfinite(v):
+            raise UsageError(f"study level {v} is not a finite number")
+    return study, chosen
+
+
+def check_overrides(mission: Any, ranges: Mapping[str, tuple[float, float]] | None = None,
+                    fixed_sets: Iterable[Mapping[str, Any]] = ({},)) -> None:
+    """Validate every override a batch will use before any work: both ends of each randomised
+    range and each fixed set (e.g. a study's levels). A path or value the mission rejects is
+    bad input (``InputError``, exit 2), not N failed runs."""
+    ranges = dict(ranges or {})
+    for fixed in fixed_sets:
+        free = {p: r for p, r in ranges.items() if p not in fixed}
+        for end in (0, 1):
+            mission.with_overrides({**{p: r[end] for p, r in free.items()}, **fixed})
+
+
+__all__ += ["check_overrides"]

@@ -1,0 +1,203 @@
+"""The batch engine (executors, records, CSV, statistics) and the ``batch`` command.
+
+Engine tests use :func:`fake_run`, a small real computation of a run's figures from its seed
+and overrides (picklable, so it runs in process pools); the statistics and command tests run
+the real simulator on a short mission.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from reflectorcli.batch import (
+    PoolExecutor,
+    RunCsv,
+    RunRecord,
+    RunTask,
+    SerialExecutor,
+    aggregate,
+    draw_overrides,
+    make_executor,
+    percentiles,
+    plan_runs,
+    run_batch,
+)
+from reflectorcli.errors import UsageError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# ------------------------------------------------------------------ a picklable stand-in for a run
+
+CRASH_SEED = 1_000_003  # fake_run raises for this seed
+DIE_SEED = 2_000_005  # fake_run kills its worker process for this seed
+
+
+def fake_run(payload: dict, task: RunTask) -> RunRecord:
+    """Deterministic figures from the seed (as the simulator's would be), slow enough to overlap."""
+    if task.seed == CRASH_SEED:
+        raise ValueError(f"boom at seed {task.seed}")
+    if task.seed == DIE_SEED and payload.get("die"):
+        os._exit(7)
+    time.sleep(payload.get("sleep", 0.0))
+    rng = np.random.default_rng(task.seed)
+    over = dict(task.overrides)
+    rms = float(rng.gamma(2.0, 0.01)) * (1 + over.get("vehicle.wheel_radius_mismatch", 0.0) * 50)
+    summary = {
+        "mission": payload["name"], "reached_goal": bool(rng.random() > 0.2), "on_road": True,
+        "scheme": "pid", "sim_time_s": 10.0, "wall_time_s": 0.0, "distance_m": 8.0,
+        "tracking": {"cross_track_rms_m": rms, "cross_track_max_m": 3 * rms, "cross_track_p95_m": 2 * rms,
+                     "straight_mean_m": 0.0, "heading_rms_deg": 0.5},
+        "localization": {"fixes": 50, "position_rms_m": float(rng.gamma(2.0, 0.005)), "false_rejected": 0,
+                         "mismatch_events": int(rng.integers(0, 4)), "recalibrations": 0, "slowdowns": 0},
+        "final_position_error_m": 0.01,
+    }
+    return RunRecord(task.index, task.seed, task.overrides, summary)
+
+
+PAYLOAD = {"name": "fake", "sleep": 0.01}
+RANGES = {"vehicle.wheel_radius_mismatch": (0.0, 0.02), "disturbances.sunlight_scale": (0.0, 3.0)}
+
+
+def test_plan_runs_seeds_and_draws():
+    tasks = plan_runs(100, 5, ranges=RANGES)
+    assert [t.seed for t in tasks] == [100, 101, 102, 103, 104]
+    assert [t.index for t in tasks] == list(range(5))
+    for t in tasks:
+        over = dict(t.overrides)
+        assert 0.0 <= over["vehicle.wheel_radius_mismatch"] <= 0.02
+        assert 0.0 <= over["disturbances.sunlight_scale"] <= 3.0
+        # each run's draws depend on its own seed only
+        assert t.overrides == draw_overrides(RANGES, t.seed)
+    assert len({t.overrides for t in tasks}) == 5
+    # a later slice of the same batch draws the same values for the same seeds
+    assert plan_runs(100, 2, ranges=RANGES, first_index=3) == tasks[3:]
+    # fixed overrides win over a draw of the same path
+    fixed = plan_runs(100, 2, ranges=RANGES, fixed={"disturbances.sunlight_scale": 5.0})
+    assert all(dict(t.overrides)["disturbances.sunlight_scale"] == 5.0 for t in fixed)
+    with pytest.raises(UsageError):
+        plan_runs(0, 0)
+
+
+def test_draws_independent_of_declaration_order():
+    rev = dict(reversed(list(RANGES.items())))
+    assert draw_overrides(RANGES, 9) == draw_overrides(rev, 9)
+    assert draw_overrides({"a": (1.5, 1.5)}, 3) == (("a", 1.5),)
+
+
+def test_pool_equals_serial():
+    tasks = plan_runs(40, 12, ranges=RANGES)
+    serial = run_batch(PAYLOAD, tasks, executor=SerialExecutor(), fn=fake_run)
+    with PoolExecutor(2) as pool:
+        pooled = run_batch(PAYLOAD, tasks, executor=pool, fn=fake_run)
+    assert pooled.records == serial.records
+    assert pooled.stats() | {"wall_time_s": 0} == serial.stats() | {"wall_time_s": 0}
+    assert not pooled.interrupted and pooled.workers == 2
+
+
+def test_failed_run_is_reported_with_its_seed_not_fatal():
+    tasks = plan_runs(CRASH_SEED - 2, 5)
+    for executor in (SerialExecutor(), PoolExecutor(2)):
+        with executor:
+            res = run_batch(PAYLOAD, tasks, executor=executor, fn=fake_run)
+        assert len(res.records) == 5
+        bad = [r for r in res.records if r.failed]
+        assert [(r.index, r.seed) for r in bad] == [(2, CRASH_SEED)]
+        assert "boom" in bad[0].error and "ValueError" in bad[0].error
+        stats = res.stats()
+        assert stats["errors"] == [{"index": 2, "seed": CRASH_SEED, "error": bad[0].error}]
+        assert stats["failed"] >= 1 and stats["runs"] == 5
+
+
+def test_dead_worker_fails_only_its_run():
+    tasks = plan_runs(DIE_SEED - 4, 8)
+    payload = {**PAYLOAD, "die": True}
+    serial_ok = run_batch(PAYLOAD, tasks, executor=SerialExecutor(), fn=fake_run)
+    with PoolExecutor(2) as pool:
+        res = run_batch(payload, tasks, executor=pool, fn=fake_run)
+        # the pool is usable again afterwards
+        again = run_batch(PAYLOAD, tasks[:3], executor=pool, fn=fake_run)
+    assert [r.seed for r in res.records if r.failed] == [DIE_SEED]
+    assert "died" in res.records[4].error
+    good = [r for r in res.records if not r.failed]
+    assert good == [r for r in serial_ok.records if r.seed != DIE_SEED]
+    assert again.records == serial_ok.records[:3]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_interrupt_keeps_finished_runs(workers):
+    tasks = plan_runs(0, 30)
+    seen: list[RunRecord] = []
+
+    def stop_after_three(rec: RunRecord) -> None:
+        seen.append(rec)
+        if len(seen) == 3:
+            raise KeyboardInterrupt
+
+    t0 = time.perf_counter()
+    with make_executor(workers) as ex:
+        res = run_batch({**PAYLOAD, "sleep": 0.05}, tasks, executor=ex, fn=fake_run, on_record=stop_after_three)
+    assert res.interrupted
+    assert list(res.records) == sorted(seen, key=lambda r: r.index)
+    assert len(res.records) == 3 and res.planned == 30
+    assert time.perf_counter() - t0 < 1.5  # the 27 others were cancelled, not run
+    assert res.stats()["interrupted"] is True
+
+
+def test_csv_written_as_runs_complete_then_ordered(tmp_path):
+    tasks = plan_runs(5, 6, ranges=RANGES)
+    target = tmp_path / "runs.csv"
+    log = RunCsv(target, sorted(RANGES))
+    rows_seen = []
+
+    def on_record(rec: RunRecord) -> None:
+        log.add(rec)
+        rows_seen.append(log.partial.read_text().count("\n") - 1)
+
+    with PoolExecutor(2) as pool:
+        res = run_batch(PAYLOAD, tasks, executor=pool, fn=fake_run, on_record=on_record)
+    assert rows_seen == [1, 2, 3, 4, 5, 6]  # each finished run is on disk before the next
+    assert not target.exists()
+    log.finish(res.records)
+    assert not log.partial.exists()
+    rows = list(csv.DictReader(target.open()))
+    assert [int(r["seed"]) for r in rows] == [5, 6, 7, 8, 9, 10]
+    assert rows[0]["vehicle.wheel_radius_mismatch"] == repr(dict(tasks[0].overrides)["vehicle.wheel_radius_mismatch"])
+    # the same bytes from a serial run
+    other = RunCsv(tmp_path / "serial.csv", sorted(RANGES))
+    other.finish(run_batch(PAYLOAD, tasks, executor=SerialExecutor(), fn=fake_run).records)
+    assert (tmp_path / "serial.csv").read_bytes() == target.read_bytes()
+
+
+def test_aggregate_figures():
+    recs = [fake_run(PAYLOAD, t) for t in plan_runs(3, 20)]
+    recs.append(RunRecord(20, 23, (), None, "ValueError: x"))
+    stats = aggregate(recs, planned=21, wall_time_s=1.5)
+    rms = [r.summary["tracking"]["cross_track_rms_m"] for r in recs[:-1]]
+    assert stats["runs"] == 21 and stats["planned"] == 21
+    assert stats["ok"] == sum(r.summary["reached_goal"] for r in recs[:-1])
+    assert stats["failed"] == 21 - stats["ok"]
+    assert stats["cross_track_rms_m"]["p50"] == pytest.approx(float(np.median(rms)))
+    assert stats["cross_track_rms_m"]["max"] == max(rms)
+    assert stats["mismatch_events"]["mean"] == pytest.approx(
+        np.mean([r.summary["localization"]["mismatch_events"] for r in recs[:-1]]))
+    assert stats["errors"] == [{"index": 20, "seed": 23, "error": "ValueError: x"}]
+    json.dumps(stats, allow_nan=False)
+    assert percentiles([]) == {"p50": None, "p95": None, "max": None}
+    assert aggregate([])["runs"] == 0
+
+
+def test_bad_worker_count():
+    with pytest.raises(UsageError):
+        make_executor(0)
+    with pytest.raises(UsageError):
+        PoolExecutor(0)
