@@ -400,7 +400,8 @@ class Localizer:
         w = np.where(inl & live[:, None], 1.0 / cvar, 0.0)
         cpose = _procrustes(cpx, cpy, qx, qy, w, prior)
         u_coarse = inl & live[:, None]
-        cpose, H, _ = self._gn_step(cpose, cr, _brg_of(cpx, cpy), qx, qy, u_coarse)
+        # Procrustes is already close; its information matrix bounds the fine gates
+        _, H, _ = self._gn_step(cpose, cr, _brg_of(cpx, cpy), qx, qy, u_coarse, solve=False)
         ccov = _inv3(H, live)
         # ---- 3. fine association of every detection with the coarse pose
         mx, my = _to_map(cpose, px, py)
@@ -410,19 +411,14 @@ class Localizer:
         idx, m, amb = self._associate(mx, my, gate, valid & live[:, None])
         m &= ~amb
         qx, qy = self.xy[idx, 0], self.xy[idx, 1]
-        # ---- 4. Gauss-Newton with residual gating, worst offender first, fixed number of rounds
+        # ---- 4. Gauss-Newton with residual gating: each round drops gross outliers and the worst
+        # detection beyond the gate (at the current pose) before stepping, so one false
+        # association cannot pull the pose; a fixed number of rounds keeps it vectorised
         p = cpose
         used = m.copy()
-        for _ in range(3):
-            p, H, z = self._gn_step(p, rng, brg, qx, qy, used)
-            zz = np.where(used, z, -1.0)
-            worst = np.argmax(zz, 1)
-            bad = zz[np.arange(S), worst] > self._chi2_gate
-            used[np.arange(S)[bad], worst[bad]] = False
-            used &= ~(zz > 4.0 * self._chi2_gate)  # gross outliers all at once
-        for _ in range(2):
-            p, H, z = self._gn_step(p, rng, brg, qx, qy, used)
-        # the residuals at the final pose decide the chi-square test
+        for gate_worst in (False, True, True):
+            p, H, _ = self._gn_step(p, rng, brg, qx, qy, used, gate_worst=gate_worst)
+        # residuals at the final pose decide the chi-square test and the covariance
         _, H, z = self._gn_step(p, rng, brg, qx, qy, used, solve=False)
         nused = used.sum(1)
         chi2 = np.where(used, z, 0.0).sum(1)
@@ -509,26 +505,38 @@ class Localizer:
 
     def _gn_step(self, p: NDArray[np.float64], rng: NDArray[np.float64], brg: NDArray[np.float64],
                  qx: NDArray[np.float64], qy: NDArray[np.float64], used: NDArray[np.bool_],
-                 solve: bool = True) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+                 solve: bool = True, gate_worst: bool | None = None,
+                 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """One Gauss-Newton step on range+bearing residuals; returns (new pose, J^T W J, z) where
-        ``z`` is each detection's squared normalised residual at the *input* pose."""
-        wr = used / self.range_std**2
-        wb = used / self.bearing_std**2
+        ``z`` is each detection's squared normalised residual at the *input* pose.
+
+        With ``gate_worst`` not None, ``used`` is edited in place first: detections beyond 4x the
+        chi-square gate are dropped, and with ``gate_worst`` True also the worst one beyond it.
+        """
         dx = qx - p[:, 0, None]
         dy = qy - p[:, 1, None]
-        r2 = dx * dx + dy * dy
-        r2 = np.where(r2 > 1e-12, r2, 1e-12)
+        r2 = np.maximum(dx * dx + dy * dy, 1e-12)
         rr = np.sqrt(r2)
         er = rng - rr
         eb = _wrap(brg - np.arctan2(dy, dx) + p[:, 2, None])
-        z = er * er / self.range_std**2 + eb * eb / self.bearing_std**2
+        z = er * er * (1.0 / self.range_std**2) + eb * eb * (1.0 / self.bearing_std**2)
+        if gate_worst is not None:
+            zz = np.where(used, z, -1.0)
+            used &= zz <= 4.0 * self._chi2_gate
+            if gate_worst:
+                zz = np.where(used, zz, -1.0)
+                worst = np.argmax(zz, 1)
+                rows = np.arange(len(p))
+                used[rows, worst] &= zz[rows, worst] <= self._chi2_gate
+        wr = used * (1.0 / self.range_std**2)
+        wb = used * (1.0 / self.bearing_std**2)
         a = wr / r2
-        c = wb / (r2 * r2)
+        wbr = wb / r2
+        c = wbr / r2
         H = np.empty((len(p), 3, 3))
         H[:, 0, 0] = (a * dx * dx + c * dy * dy).sum(1)
         H[:, 0, 1] = H[:, 1, 0] = ((a - c) * dx * dy).sum(1)
         H[:, 1, 1] = (a * dy * dy + c * dx * dx).sum(1)
-        wbr = wb / r2
         H[:, 0, 2] = H[:, 2, 0] = -(wbr * dy).sum(1)
         H[:, 1, 2] = H[:, 2, 1] = (wbr * dx).sum(1)
         H[:, 2, 2] = wb.sum(1)
@@ -536,13 +544,12 @@ class Localizer:
             return p, H, z
         ger = wr * er / rr
         geb = wbr * eb
-        g = np.stack([(-ger * dx + geb * dy).sum(1), (-ger * dy - geb * dx).sum(1), -(wb * eb).sum(1)], 1)
-        ok = used.sum(1) >= 2
-        Hs = np.where(ok[:, None, None], H, np.eye(3))
-        try:
-            step = np.linalg.solve(Hs, np.where(ok[:, None], g, 0.0)[:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            step = np.einsum("sij,sj->si", np.linalg.pinv(Hs), np.where(ok[:, None], g, 0.0))
+        g = np.empty((len(p), 3))
+        g[:, 0] = (geb * dy - ger * dx).sum(1)
+        g[:, 1] = -(ger * dy + geb * dx).sum(1)
+        g[:, 2] = -(wb * eb).sum(1)
+        ok = H[:, 2, 2] >= 2.0 / self.bearing_std**2 * (1 - 1e-9)  # two or more detections used
+        step = np.einsum("sij,sj->si", _inv3(H, ok), g)
         step = np.where(np.isfinite(step), step, 0.0)
         return p + step, H, z
 
@@ -593,11 +600,23 @@ def _procrustes(px: NDArray[np.float64], py: NDArray[np.float64], qx: NDArray[np
 
 
 def _inv3(H: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.float64]:
-    out = np.full(H.shape, np.nan)
-    if ok.any():
-        with np.errstate(all="ignore"):
-            try:
-                out[ok] = np.linalg.inv(H[ok])
-            except np.linalg.LinAlgError:
-                out[ok] = np.linalg.pinv(H[ok])
+    """Inverses of symmetric 3x3 matrices by the adjugate (vectorised; NaN where not ``ok`` or
+    singular) - much cheaper than a batched LAPACK call for the tiny sizes here."""
+    a, b, c = H[:, 0, 0], H[:, 0, 1], H[:, 0, 2]
+    d, e, f = H[:, 1, 1], H[:, 1, 2], H[:, 2, 2]
+    A = d * f - e * e
+    B = c * e - b * f
+    C = b * e - c * d
+    det = a * A + b * B + c * C
+    scale = np.abs(a * d * f) + 1e-300
+    good = ok & (np.abs(det) > 1e-12 * scale)
+    with np.errstate(all="ignore"):
+        inv_det = np.where(good, 1.0 / np.where(good, det, 1.0), np.nan)
+    out = np.empty(H.shape)
+    out[:, 0, 0] = A * inv_det
+    out[:, 0, 1] = out[:, 1, 0] = B * inv_det
+    out[:, 0, 2] = out[:, 2, 0] = C * inv_det
+    out[:, 1, 1] = (a * f - c * c) * inv_det
+    out[:, 1, 2] = out[:, 2, 1] = (b * c - a * e) * inv_det
+    out[:, 2, 2] = (a * d - b * b) * inv_det
     return out
