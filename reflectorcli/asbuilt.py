@@ -1,0 +1,423 @@
+"""The as-built check: measured reflector positions against the plan, and the as-built layout.
+
+After installation someone surveys what was really built and writes ``MEASURED.csv`` with at
+least the columns ``id,x,y`` (map metres; other columns are ignored, so the csv survey sheet
+itself, with ``x`` and ``y`` overwritten, is a valid input). Reflectors are matched **by id**:
+
+- a planned reflector with a measured position is *checked*; its deviation ``(dx, dy)`` is
+  measured minus planned, and it is *out of tolerance* when ``hypot(dx, dy) > tolerance``;
+- a planned reflector absent from the file, or present with both ``x`` and ``y`` blank
+  ("not found on site"), is *missing*;
+- a measured id that is not in the plan is *unexpected* (an extra pole, or a mistyped id: the
+  nearest planned reflector is reported to tell which).
+
+:func:`as_built_layout` turns the result into a layout (measured positions, missing reflectors
+removed, unexpected ones added with side ``surveyed``) that ``check --layout`` can load to show
+what the deviations cost in coverage. A calibration node of the plan stays one only when every
+corner spot of every road through it still holds its reflector within tolerance: a node is
+calibrated by standing centred between those reflectors, so a displaced corner biases it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from .errors import InputError, Issue, UsageError, did_you_mean
+from .layout import MERGE_TOL, Layout, _spots, write_layout
+from .topology import Topology
+
+__all__ = [
+    "DEFAULT_TOLERANCE_M",
+    "MEASURED_COLUMNS",
+    "Measured",
+    "Deviation",
+    "Unexpected",
+    "AsBuiltCheck",
+    "read_measured",
+    "parse_measured",
+    "compare_as_built",
+    "as_built_layout",
+    "write_as_built_layout",
+]
+
+#: Default tolerance of the as-built check (CONTRACT.md), metres.
+DEFAULT_TOLERANCE_M = 0.02
+#: Columns MEASURED.csv must have.
+MEASURED_COLUMNS = ("id", "x", "y")
+
+
+@dataclass(frozen=True, eq=False)
+class Measured:
+    """Rows of a MEASURED.csv: ids, positions (NaN, NaN when not found on site), source lines."""
+
+    file: str
+    ids: tuple[str, ...]
+    xy: NDArray[np.float64]
+    lines: tuple[int, ...]
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+
+@dataclass(frozen=True)
+class Deviation:
+    """One checked reflector: planned and measured position, in metres."""
+
+    id: str
+    x_plan: float
+    y_plan: float
+    x: float
+    y: float
+    line: int
+    ok: bool
+
+    @property
+    def dx(self) -> float:
+        return self.x - self.x_plan
+
+    @property
+    def dy(self) -> float:
+        return self.y - self.y_plan
+
+    @property
+    def error_m(self) -> float:
+        return math.hypot(self.dx, self.dy)
+
+
+@dataclass(frozen=True)
+class Unexpected:
+    """A measured reflector whose id is not in the plan, and the planned reflector nearest to it."""
+
+    id: str
+    x: float
+    y: float
+    line: int
+    nearest: str | None
+    nearest_m: float | None
+
+
+@dataclass(frozen=True, eq=False)
+class AsBuiltCheck:
+    """The result of :func:`compare_as_built`."""
+
+    plan: Layout
+    measured: Measured
+    tolerance: float
+    #: one per planned reflector with a measured position, in plan order
+    deviations: tuple[Deviation, ...]
+    #: planned ids with no measured position, in plan order
+    missing: tuple[str, ...]
+    #: measured ids not in the plan, in file order
+    unexpected: tuple[Unexpected, ...]
+
+    @property
+    def checked(self) -> int:
+        return len(self.deviations)
+
+    @cached_property
+    def out_of_tolerance(self) -> tuple[Deviation, ...]:
+        return tuple(d for d in self.deviations if not d.ok)
+
+    @property
+    def passed(self) -> bool:
+        """True when nothing is missing and every checked reflector is within tolerance."""
+        return not self.missing and not self.out_of_tolerance
+
+    @cached_property
+    def max_error_m(self) -> float:
+        return max((d.error_m for d in self.deviations), default=0.0)
+
+    @cached_property
+    def rms_error_m(self) -> float:
+        if not self.deviations:
+            return 0.0
+        return math.sqrt(sum(d.error_m**2 for d in self.deviations) / len(self.deviations))
+
+    def to_json_dict(self) -> dict[str, Any]:
+        """The ``survey --check --json`` object of CONTRACT.md, plus ``unexpected`` and statistics."""
+        return {
+            "pass": self.passed,
+            "checked": self.checked,
+            "missing": list(self.missing),
+            "out_of_tolerance": [{"id": d.id, "dx": _r(d.dx), "dy": _r(d.dy), "error_m": _r(d.error_m)}
+                                 for d in self.out_of_tolerance],
+            "unexpected": [{"id": u.id, "x": _r(u.x), "y": _r(u.y), "nearest": u.nearest,
+                            "nearest_m": None if u.nearest_m is None else _r(u.nearest_m)} for u in self.unexpected],
+            "tolerance_m": _r(self.tolerance),
+            "planned": len(self.plan),
+            "max_error_m": _r(self.max_error_m),
+            "rms_error_m": _r(self.rms_error_m),
+        }
+
+
+def _r(v: float) -> float:
+    return round(float(v), 6) + 0.0
+
+
+# ----------------------------------------------------------------------------- reading MEASURED.csv
+
+
+def parse_measured(text: str, *, file: str = "<measured>") -> Measured:
+    """Parse MEASURED.csv text; every problem is reported at once as ``file:line: column: message``.
+
+    The first non-empty line that is not a ``#`` comment is the header. Column names are
+    matched case-insensitively; ``id``, ``x`` and ``y`` are required, others are ignored.
+
+    Examples
+    --------
+    >>> m = parse_measured("id,x,y\\nR_0.5_0.5,0.51,0.5\\nR_1.5_0.5,,\\n")
+    >>> m.ids, m.xy[0].tolist(), bool(np.isnan(m.xy[1]).all())
+    (('R_0.5_0.5', 'R_1.5_0.5'), [0.51, 0.5], True)
+    """
+    if text.startswith("\ufeff"):  # spreadsheet programs like to add a byte-order mark
+        text = text[1:]
+    issues: list[Issue] = []
+    reader = csv.reader(io.StringIO(text, newline=""))
+    header: list[str] | None = None
+    col: dict[str, int] = {}
+    ids: list[str] = []
+    xs: list[float] = []
+    ys: list[float] = []
+    lines: list[int] = []
+    first_line: dict[str, int] = {}
+    try:
+        for row in reader:
+            line = reader.line_num
+            if not row or all(not c.strip() for c in row) or row[0].lstrip().startswith("#"):
+                continue
+            if header is None:
+                header = [c.strip().lower() for c in row]
+                if len(row) == 1 and ";" in row[0]:
+                    raise InputError([Issue(file, line, "<header>", "columns are separated by ';', not ','",
+                                            "export the spreadsheet as CSV with commas")])
+                for name in MEASURED_COLUMNS:
+                    if name in header:
+                        col[name] = header.index(name)
+                    else:
+                        guess = did_you_mean(name, header)
+                        hint = (f"did you mean '{guess}'?" if guess else
+                                f"the header must name the columns {', '.join(MEASURED_COLUMNS)}")
+                        issues.append(Issue(file, line, name, f"missing column '{name}'", hint))
+                dups = sorted({c for c in header if c and header.count(c) > 1} & set(MEASURED_COLUMNS))
+                for name in dups:
+                    issues.append(Issue(file, line, name, f"column '{name}' appears more than once"))
+                if issues:
+                    raise InputError(issues)
+                continue
+            if len(row) < len(header) and len(row) <= max(col.values()):
+                issues.append(Issue(file, line, "<row>", f"row has {len(row)} fields, the header has {len(header)}",
+                                    "a comma is missing, or the row was cut short"))
+                continue
+            rid = row[col["id"]].strip()
+            if not rid:
+                issues.append(Issue(file, line, "id", "empty id", "every row needs the reflector's id"))
+                continue
+            if rid in first_line:
+                issues.append(Issue(file, line, "id", f"duplicate id '{rid}'",
+                                    f"already measured on line {first_line[rid]}"))
+                continue
+            vals: list[float] = []
+            bad = False
+            cells = [row[col["x"]].strip(), row[col["y"]].strip()]
+            if (cells[0] == "") != (cells[1] == ""):
+                blank = "x" if cells[0] == "" else "y"
+                issues.append(Issue(file, line, blank, f"'{blank}' is blank but the other coordinate is not",
+                                    "blank both x and y for a reflector that was not found"))
+                continue
+            for name, cell in zip(("x", "y"), cells):
+                if cell == "":
+                    vals.append(math.nan)
+                    continue
+                try:
+                    v = float(cell)
+                except ValueError:
+                    hint = ("use a point as the decimal separator" if "," in cell
+                            else "a number of metres, e.g. 12.503")
+                    issues.append(Issue(file, line, name, f"not a number: '{cell}'", hint))
+                    bad = True
+                    continue
+                if not math.isfinite(v):
+                    issues.append(Issue(file, line, name, f"not a finite number: '{cell}'"))
+                    bad = True
+                    continue
+                vals.append(v)
+            if bad:
+                continue
+            first_line[rid] = line
+            ids.append(rid)
+            xs.append(vals[0])
+            ys.append(vals[1])
+            lines.append(line)
+    except csv.Error as exc:
+        issues.append(Issue(file, reader.line_num or 1, "<row>", f"CSV syntax error: {exc}",
+                            "check the quotes on this line"))
+    if header is None and not issues:
+        issues.append(Issue(file, 1, "<file>", "no header and no rows",
+                            f"the first line names the columns, e.g. '{','.join(MEASURED_COLUMNS)}'"))
+    if issues:
+        raise InputError(issues)
+    xy = np.column_stack([np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)]).reshape(-1, 2)
+    return Measured(file=file, ids=tuple(ids), xy=xy, lines=tuple(lines))
+
+
+def read_measured(path: str | os.PathLike[str]) -> Measured:
+    """Read MEASURED.csv from ``path``; see :func:`parse_measured`."""
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError.single(file, "measured positions file not found", hint="check the path") from None
+    except IsADirectoryError:
+        raise InputError.single(file, "is a directory, not a CSV file") from None
+    except UnicodeDecodeError as exc:
+        raise InputError.single(file, f"not UTF-8 text ({exc.reason})",
+                                hint="save the spreadsheet as 'CSV UTF-8'") from None
+    except OSError as exc:
+        raise InputError.single(file, f"cannot read: {exc.strerror}") from None
+    return parse_measured(text, file=file)
+
+
+# ----------------------------------------------------------------------------- comparing
+
+
+def compare_as_built(plan: Layout, measured: Measured, *, tolerance: float = DEFAULT_TOLERANCE_M) -> AsBuiltCheck:
+    """Match ``measured`` to ``plan`` by id; deviations, missing and unexpected reflectors.
+
+    Raises :class:`~reflectorcli.errors.UsageError` for a negative or non-finite tolerance.
+    """
+    if not (math.isfinite(tolerance) and tolerance >= 0):
+        raise UsageError(f"tolerance must be a non-negative number of metres, got {tolerance}")
+    index = plan.index
+    where = {rid: k for k, rid in enumerate(measured.ids)}
+    found = np.array([not np.isnan(measured.xy[k, 0]) for k in range(len(measured))], dtype=bool)
+    deviations: list[Deviation] = []
+    missing: list[str] = []
+    for k, rid in enumerate(plan.ids):
+        m = where.get(rid)
+        if m is None or not found[m]:
+            missing.append(rid)
+            continue
+        px, py = plan.xy[k]
+        mx, my = measured.xy[m]
+        err = math.hypot(mx - px, my - py)
+        # a hair of slack so that a deviation written as exactly the tolerance passes
+        deviations.append(Deviation(rid, float(px), float(py), float(mx), float(my), measured.lines[m],
+                                    ok=err <= tolerance + 1e-9))
+    unexpected: list[Unexpected] = []
+    tree = plan.tree if len(plan) else None
+    for m, rid in enumerate(measured.ids):
+        if rid in index:
+            continue
+        x, y = measured.xy[m]
+        if not found[m]:
+            unexpected.append(Unexpected(rid, math.nan, math.nan, measured.lines[m], None, None))
+            continue
+        near, dist = None, None
+        if tree is not None:
+            d, j = tree.query((x, y))
+            near, dist = plan.ids[int(j)], float(d)
+        unexpected.append(Unexpected(rid, float(x), float(y), measured.lines[m], near, dist))
+    bad_blank = [u for u in unexpected if math.isnan(u.x)]
+    if bad_blank:
+        raise InputError(Issue(measured.file, u.line, "id", f"'{u.id}' is not a planned reflector and has no position",
+                               "a row for an unplanned reflector needs its measured x and y") for u in bad_blank)
+    return AsBuiltCheck(plan=plan, measured=measured, tolerance=float(tolerance), deviations=tuple(deviations),
+                        missing=tuple(missing), unexpected=tuple(unexpected))
+
+
+def _kept_calibration_nodes(topo: Topology, check: AsBuiltCheck) -> tuple[str, ...]:
+    """Plan calibration nodes whose every corner spot still holds its reflector within tolerance."""
+    plan = check.plan
+    if not plan.calibration_nodes or not len(plan):
+        return ()
+    spot_xy, _, spot_node, _ = _spots(topo)  # the placement rule's corner spots, one source of truth
+    dist, k = plan.tree.query(spot_xy, distance_upper_bound=MERGE_TOL)
+    good = np.ones(len(plan), dtype=bool)
+    bad_ids = set(check.missing) | {d.id for d in check.out_of_tolerance}
+    for rid in bad_ids:
+        good[plan.index[rid]] = False
+    held = np.isfinite(dist)
+    spot_ok = np.zeros(len(spot_xy), dtype=bool)
+    spot_ok[held] = good[k[held]]
+    node_ok = np.ones(len(topo.nodes), dtype=bool)
+    np.logical_and.at(node_ok, spot_node, spot_ok)
+    out = []
+    for nid in plan.calibration_nodes:
+        ni = topo.node_index.get(nid)
+        if ni is not None and node_ok[ni]:
+            out.append(nid)
+    return tuple(out)
+
+
+def as_built_layout(topo: Topology, check: AsBuiltCheck) -> Layout:
+    """The layout as built: measured positions, missing reflectors removed, unexpected ones added.
+
+    Matched reflectors keep their id, road, node and side; unexpected ones get side
+    ``surveyed`` and no road or node. Calibration nodes are those of the plan whose corners
+    all survive within tolerance (see the module notes); start roles follow them.
+    """
+    plan = check.plan
+    dev = {d.id: d for d in check.deviations}
+    ids: list[str] = []
+    xy: list[tuple[float, float]] = []
+    road: list[str | None] = []
+    node: list[str | None] = []
+    side: list[str] = []
+    for k, rid in enumerate(plan.ids):
+        d = dev.get(rid)
+        if d is None:
+            continue
+        ids.append(rid)
+        xy.append((d.x, d.y))
+        road.append(plan.road[k])
+        node.append(plan.node[k])
+        side.append(plan.side[k])
+    for u in check.unexpected:
+        ids.append(u.id)
+        xy.append((u.x, u.y))
+        road.append(None)
+        node.append(None)
+        side.append("surveyed")
+    calib = _kept_calibration_nodes(topo, check)
+    kept = set(calib)
+    lost = [n for n in plan.calibration_nodes if n not in kept]
+    warnings = list(plan.warnings)
+    for nid in lost:
+        ni = topo.node_index.get(nid)
+        tags = set(topo.nodes[ni].tags) & {"charger", "station"} if ni is not None else set()
+        if tags:
+            warnings.append(f"{', '.join(sorted(tags))} node '{nid}' is no longer a calibration node as built: "
+                            "a corner reflector is missing or out of tolerance")
+    return Layout(
+        map_name=plan.map_name,
+        diameter=plan.diameter,
+        height=plan.height,
+        ids=tuple(ids),
+        xy=np.array(xy, dtype=float).reshape(-1, 2),
+        road=tuple(road),
+        node=tuple(node),
+        side=tuple(side),
+        calibration_nodes=calib,
+        start_roles=tuple((n, r) for n, r in plan.start_roles if n in kept),
+        dropped=plan.dropped,
+        warnings=tuple(warnings),
+        map_path=plan.map_path if plan.map_path is not None else topo.source,
+    )
+
+
+def write_as_built_layout(topo: Topology, check: AsBuiltCheck, path: str | os.PathLike[str]) -> Layout:
+    """Write :func:`as_built_layout` atomically with the layout writer; returns the layout."""
+    lay = as_built_layout(topo, check)
+    write_layout(lay, path)
+    return lay

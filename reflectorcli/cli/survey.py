@@ -1,0 +1,143 @@
+"""``reflectorcli survey``: installer sheets (csv, html, svg, dxf, imk) and the as-built check."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from ..errors import UsageError
+from .common import EXIT_FAIL, app, check_writable, emit_json, handled, out
+
+
+@app.command("survey")
+def survey_cmd(
+    map_file: Annotated[Path, typer.Argument(metavar="MAP", help="Map file (YAML), e.g. maps/paper-1m.yaml.")],
+    formats: Annotated[Optional[list[str]], typer.Option(
+        "--format", "-f", metavar="F",
+        help="Sheet format: csv, html, svg, dxf, imk; repeat the option or give a comma list (csv,dxf).")] = None,
+    output_dir: Annotated[Optional[Path], typer.Option(
+        "-o", "--output-dir", metavar="DIR", help="Directory the sheets are written into (created if needed).")] = None,
+    layout_file: Annotated[Optional[Path], typer.Option(
+        "--layout", metavar="L", help="Use this layout file instead of generating the layout from the map.")] = None,
+    check: Annotated[Optional[Path], typer.Option(
+        "--check", metavar="MEASURED.csv",
+        help="Compare as-built positions (columns id,x,y) with the plan instead of writing sheets.")] = None,
+    tolerance_m: Annotated[float, typer.Option(
+        "--tolerance-m", metavar="T", help="With --check: largest acceptable position error, metres.")] = 0.02,
+    write_layout_path: Annotated[Optional[Path], typer.Option(
+        "--write-layout", metavar="OUT.yaml",
+        help="With --check: write the as-built layout, for `check MAP --layout OUT.yaml`.")] = None,
+    zone_m: Annotated[tuple[float, float], typer.Option(
+        "--zone-m", metavar="W H", help="Width and height of a sheet zone (html page), metres.")] = (24.0, 16.0),
+    imk_layer: Annotated[int, typer.Option("--imk-layer", metavar="N",
+                                           help="Layer id written on every imk landmark.")] = 0,
+    imk_type: Annotated[int, typer.Option("--imk-type", metavar="N",
+                                          help="Landmark type code written in the imk file (2: cylindrical pole).")] = 2,
+    imk_subtype: Annotated[int, typer.Option("--imk-subtype", metavar="N",
+                                             help="Landmark subtype code written in the imk file.")] = 1,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+) -> None:
+    """Survey sheets for the people who mount the reflectors, and the as-built check afterwards.
+
+    Sheets list every reflector in walking order along the roads with tape distances to the two
+    nearest reference points. With --check, measured positions are matched by id; exit 1 when a
+    reflector is missing or out of tolerance.
+
+    Example: reflectorcli survey maps/paper-1m.yaml --format csv,html,dxf -o out/survey
+    Example: reflectorcli survey maps/paper-1m.yaml --check measured.csv --write-layout out/as-built.yaml
+    """
+    with handled():
+        from ..layout import generate_layout, load_layout
+        from ..topology import load_map
+
+        if check is not None:
+            if formats:
+                raise UsageError("--check compares measured positions; --format writes sheets: give one of them")
+            if output_dir is not None:
+                raise UsageError("-o/--output-dir is for sheets; with --check use --write-layout OUT.yaml")
+            check_writable(write_layout_path, "as-built layout")
+            if not tolerance_m >= 0:
+                raise UsageError(f"--tolerance-m must be zero or more, got {tolerance_m}")
+        else:
+            if write_layout_path is not None:
+                raise UsageError("--write-layout needs --check MEASURED.csv")
+        topo = load_map(map_file)
+        if layout_file is not None:
+            plan = load_layout(layout_file)
+            if plan.map_name != topo.name:
+                raise UsageError(f"layout '{layout_file}' is for map '{plan.map_name}', not '{topo.name}'",
+                                 hint="give the map the layout was made from")
+        else:
+            plan = generate_layout(topo)
+        if check is not None:
+            _run_check(topo, plan, check, tolerance_m, write_layout_path, json_out)
+        else:
+            _write_sheets(topo, plan, formats, output_dir, zone_m, (imk_layer, imk_type, imk_subtype), json_out)
+
+
+def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out) -> None:  # type: ignore[no-untyped-def]
+    from ..report.survey import SURVEY_FORMATS, parse_formats, survey_file_name, survey_plan, write_survey
+
+    wanted = parse_formats(formats)
+    if not wanted:
+        raise UsageError("no sheet format given", hint=f"add --format with one or more of {', '.join(SURVEY_FORMATS)}, "
+                                                       "or --check MEASURED.csv for the as-built check")
+    if output_dir is None:
+        raise UsageError("no output directory", hint="add -o DIR")
+    if output_dir.exists() and not output_dir.is_dir():
+        raise UsageError(f"output directory '{output_dir}' is a file")
+    for fmt in wanted:
+        check_writable(output_dir / survey_file_name(plan.map_name, fmt), f"{fmt} sheet")
+    sp = survey_plan(topo, plan, zone_size=(float(zone_m[0]), float(zone_m[1])))
+    written = write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
+    if json_out:
+        emit_json({
+            "map": plan.map_name,
+            "reflectors": len(sp),
+            "zones": [z.name for z in sp.zones],
+            "walk_length_m": round(sp.walk_length_m, 3),
+            "files": [{"format": fmt, "path": str(path), "bytes": size,
+                       "sha256": hashlib.sha256(path.read_bytes()).hexdigest()} for fmt, path, size in written],
+        })
+        return
+    from rich.table import Table
+
+    out.print(f"[bold]Survey[/bold] [bold cyan]{plan.map_name}[/bold cyan]  {len(sp):,} reflectors in walking order · "
+              f"{len(sp.zones)} zones · walk {sp.walk_length_m:,.0f} m · {len(sp.refs)} reference points")
+    table = Table(show_edge=False)
+    table.add_column("format")
+    table.add_column("file")
+    table.add_column("bytes", justify="right")
+    for fmt, path, size in written:
+        table.add_row(fmt, str(path), f"{size:,}")
+    out.print(table)
+
+
+def _run_check(topo, plan, measured_path, tolerance_m, write_layout_path, json_out) -> None:  # type: ignore[no-untyped-def]
+    from ..asbuilt import compare_as_built, read_measured, write_as_built_layout
+
+    measured = read_measured(measured_path)
+    result = compare_as_built(plan, measured, tolerance=tolerance_m)
+    as_built = None
+    if write_layout_path is not None:
+        as_built = write_as_built_layout(topo, result, write_layout_path)
+    if json_out:
+        obj = result.to_json_dict()
+        if as_built is not None:
+            obj["as_built_layout"] = {"path": str(write_layout_path), "reflectors": len(as_built),
+                                      "calibration_nodes": len(as_built.calibration_nodes),
+                                      "lost_calibration_nodes": [n for n in plan.calibration_nodes
+                                                                 if n not in set(as_built.calibration_nodes)]}
+        emit_json(obj)
+    else:
+        from ..report.survey_console import as_built_summary
+
+        out.print(as_built_summary(result, as_built=as_built))
+        if write_layout_path is not None:
+            out.print(f"wrote as-built layout {write_layout_path}  (re-run coverage: reflectorcli check "
+                      f"{topo.source} --layout {write_layout_path})")
+    if not result.passed:
+        raise typer.Exit(EXIT_FAIL)
