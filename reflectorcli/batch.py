@@ -477,7 +477,7 @@ def _describe_error(exc: BaseException) -> str:
 
 @dataclass(frozen=True)
 class BatchResult:
-    """Every finished run of a batch, in index order, and whether the batch was cut short."""
+    """Every finished run of a batch, in task order, and whether the batch was cut short."""
 
     records: tuple[RunRecord, ...]
     planned: int
@@ -513,7 +513,7 @@ def run_batch(mission: Any, tasks: Sequence[RunTask], *, executor: Any,
                 rec = RunRecord(task.index, task.seed, task.overrides, None, _describe_error(outcome.error))
             else:
                 rec = outcome.value
-            done[task.index] = rec
+            done[outcome.position] = rec
             if on_record is not None:
                 on_record(rec)
     except KeyboardInterrupt:
@@ -627,55 +627,66 @@ def _cell(v: Any) -> str:
 class RunCsv:
     """The per-run CSV: rows appended to ``.NAME.partial`` beside the target as runs complete
     (flushed, so a killed batch leaves its finished runs on disk), then :meth:`finish` writes
-    the whole file in run order atomically and removes the partial file.
+    every added row, in run order, to the target atomically and removes the partial file.
 
-    Wall-clock times are left out, so the file is the same bytes whoever executed the runs.
+    ``extra_columns`` come first (e.g. the tuning step a run belongs to); rows are ordered by
+    the ``key`` given to :meth:`add`, then by run index. Wall-clock times are left out, so the
+    file is the same bytes whoever executed the runs.
     """
 
-    def __init__(self, path: str | os.PathLike[str], override_paths: Sequence[str] = ()) -> None:
+    def __init__(self, path: str | os.PathLike[str], override_paths: Sequence[str] = (),
+                 extra_columns: Sequence[str] = ()) -> None:
         self.path = Path(path)
         self.override_paths = tuple(override_paths)
-        self.columns = (*CSV_COLUMNS, *self.override_paths)
+        self.extra_columns = tuple(extra_columns)
+        self.columns = (*self.extra_columns, *CSV_COLUMNS, *self.override_paths)
         self.partial = self.path.with_name(f".{self.path.name}.partial")
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._rows: list[tuple[tuple[Any, ...], list[str]]] = []
         self._fh: io.TextIOWrapper | None = open(self.partial, "w", encoding="utf-8", newline="")
         self._writer = csv.writer(self._fh, lineterminator="\n")
         self._writer.writerow(self.columns)
         self._fh.flush()
 
-    def row(self, rec: RunRecord) -> list[str]:
+    def row(self, rec: RunRecord, extra: Mapping[str, Any] | None = None) -> list[str]:
+        """The CSV cells of one run."""
         s = rec.summary or {}
         over = dict(rec.overrides)
-        values: list[Any] = [rec.index, rec.seed, rec.ok, rec.error]
+        extra = extra or {}
+        values: list[Any] = [extra.get(c) for c in self.extra_columns]
+        values += [rec.index, rec.seed, rec.ok, rec.error]
         values += [_get(s, c) for c in CSV_COLUMNS[4:]]
         values += [over.get(p) for p in self.override_paths]
         return [_cell(v) for v in values]
 
-    def add(self, rec: RunRecord) -> None:
-        """Append one finished run to the partial file."""
+    def add(self, rec: RunRecord, extra: Mapping[str, Any] | None = None, key: tuple[Any, ...] = ()) -> None:
+        """Append one finished run to the partial file (and keep it for :meth:`finish`)."""
         if self._fh is None:
             raise ValueError("RunCsv already finished")
-        self._writer.writerow(self.row(rec))
+        cells = self.row(rec, extra)
+        self._writer.writerow(cells)
         self._fh.flush()
+        self._rows.append(((*key, rec.index), cells))
 
-    def render(self, records: Iterable[RunRecord]) -> str:
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def finish(self) -> None:
+        """Write the final file (rows in key, run order) atomically; drop the partial file."""
+        self.close()
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         w.writerow(self.columns)
-        for rec in sorted(records, key=lambda r: r.index):
-            w.writerow(self.row(rec))
-        return buf.getvalue()
-
-    def finish(self, records: Iterable[RunRecord]) -> None:
-        """Write the final file (runs in index order) atomically; drop the partial file."""
-        self.close()
-        atomic_write(self.path, self.render(records))
+        for _, cells in sorted(self._rows, key=lambda kv: kv[0]):
+            w.writerow(cells)
+        atomic_write(self.path, buf.getvalue())
         try:
             self.partial.unlink()
         except FileNotFoundError:
             pass
 
     def close(self) -> None:
+        """Close the partial file (it stays on disk until :meth:`finish`)."""
         if self._fh is not None:
             self._fh.close()
             self._fh = None
@@ -696,7 +707,7 @@ class Study:
 
 #: Built-in robustness studies (``batch --study NAME``).
 STUDIES: dict[str, Study] = {
-    "sunlight": Study("sunlight", "disturbances.sunlight_scale", (0.0, 1.0, 2.0, 4.0, 8.0),
+    "sunlight": Study("sunlight", "disturbance.sunlight_scale", (0.0, 1.0, 2.0, 4.0, 8.0),
                       "sunlight scale (x the map's false returns per scan)"),
     "mechanical": Study("mechanical", "vehicle.wheel_radius_mismatch", (0.0, 0.005, 0.01, 0.02, 0.04),
                         "wheel-radius mismatch (right wheel, relative)"),

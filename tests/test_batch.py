@@ -65,7 +65,7 @@ def fake_run(payload: dict, task: RunTask) -> RunRecord:
 
 
 PAYLOAD = {"name": "fake", "sleep": 0.01}
-RANGES = {"vehicle.wheel_radius_mismatch": (0.0, 0.02), "disturbances.sunlight_scale": (0.0, 3.0)}
+RANGES = {"vehicle.wheel_radius_mismatch": (0.0, 0.02), "disturbance.sunlight_scale": (0.0, 3.0)}
 
 
 def test_plan_runs_seeds_and_draws():
@@ -75,15 +75,15 @@ def test_plan_runs_seeds_and_draws():
     for t in tasks:
         over = dict(t.overrides)
         assert 0.0 <= over["vehicle.wheel_radius_mismatch"] <= 0.02
-        assert 0.0 <= over["disturbances.sunlight_scale"] <= 3.0
+        assert 0.0 <= over["disturbance.sunlight_scale"] <= 3.0
         # each run's draws depend on its own seed only
         assert t.overrides == draw_overrides(RANGES, t.seed)
     assert len({t.overrides for t in tasks}) == 5
     # a later slice of the same batch draws the same values for the same seeds
     assert plan_runs(100, 2, ranges=RANGES, first_index=3) == tasks[3:]
     # fixed overrides win over a draw of the same path
-    fixed = plan_runs(100, 2, ranges=RANGES, fixed={"disturbances.sunlight_scale": 5.0})
-    assert all(dict(t.overrides)["disturbances.sunlight_scale"] == 5.0 for t in fixed)
+    fixed = plan_runs(100, 2, ranges=RANGES, fixed={"disturbance.sunlight_scale": 5.0})
+    assert all(dict(t.overrides)["disturbance.sunlight_scale"] == 5.0 for t in fixed)
     with pytest.raises(UsageError):
         plan_runs(0, 0)
 
@@ -167,14 +167,15 @@ def test_csv_written_as_runs_complete_then_ordered(tmp_path):
         res = run_batch(PAYLOAD, tasks, executor=pool, fn=fake_run, on_record=on_record)
     assert rows_seen == [1, 2, 3, 4, 5, 6]  # each finished run is on disk before the next
     assert not target.exists()
-    log.finish(res.records)
+    log.finish()
     assert not log.partial.exists()
     rows = list(csv.DictReader(target.open()))
     assert [int(r["seed"]) for r in rows] == [5, 6, 7, 8, 9, 10]
     assert rows[0]["vehicle.wheel_radius_mismatch"] == repr(dict(tasks[0].overrides)["vehicle.wheel_radius_mismatch"])
     # the same bytes from a serial run
     other = RunCsv(tmp_path / "serial.csv", sorted(RANGES))
-    other.finish(run_batch(PAYLOAD, tasks, executor=SerialExecutor(), fn=fake_run).records)
+    run_batch(PAYLOAD, tasks, executor=SerialExecutor(), fn=fake_run, on_record=other.add)
+    other.finish()
     assert (tmp_path / "serial.csv").read_bytes() == target.read_bytes()
 
 

@@ -1,0 +1,109 @@
+"""``reflectorcli tune``: PID gains by the paper's procedure, in the simulator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from .batch import progress_bar
+from .common import EXIT_INTERRUPT, app, check_writable, emit_json, err, handled, out
+
+__all__ = ["tune_cmd"]
+
+
+@app.command("tune")
+def tune_cmd(
+    mission_file: Annotated[Path, typer.Argument(metavar="MISSION", help="Mission file (YAML), e.g. missions/fine-shuttle.yaml.")],
+    seeds: Annotated[int, typer.Option("--seeds", min=1, max=1000,
+                                       help="Runs per candidate gain (seeds mission seed + i).")] = 4,
+    check_seeds: Annotated[int, typer.Option("--check-seeds", min=1, max=1000,
+                                             help="Held-out runs comparing the mission's gains with the tuned ones.")] = 4,
+    patience: Annotated[int, typer.Option("--patience", min=1, max=20,
+                                          help="A stage stops after this many candidates that do not improve the score.")] = 2,
+    workers: Annotated[Optional[int], typer.Option("--workers", "-w", min=1, max=1024,
+                                                   help="Local worker processes (default: all cores; 1 runs in this process).")] = None,
+    scheduler: Annotated[Optional[str], typer.Option("--scheduler", metavar="tcp://HOST:PORT",
+                                                     help="Run on this dask.distributed scheduler instead of locally.")] = None,
+    output: Annotated[Optional[Path], typer.Option("-o", "--output", metavar="OUT.yaml",
+                                                   help="Write a copy of the mission with the tuned gains (rest of the file kept).")] = None,
+    log: Annotated[Optional[Path], typer.Option("--log", metavar="RUNS.csv",
+                                                help="Every tuning run, one CSV row each, written as runs complete.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+) -> None:
+    """Tune the PID road-centring gains the paper's way: Kp alone first, then a small Ki raised
+    slowly, then Kd - each candidate scored over several seeds and the mission's disturbances,
+    with a control-effort term - and compare the mission's gains with the tuned ones on held-out
+    seeds. Ctrl-C keeps the finished runs in --log and exits 130.
+
+    Example: reflectorcli tune missions/tune-poor-gains.yaml -o out/tuned.yaml
+    """
+    with handled():
+        from ..batch import PoolExecutor, RunCsv, make_executor, randomize_spec
+        from ..sim import load_mission
+        from ..tuning import write_gains
+        from ..tuning import tune as run_tune
+
+        check_writable(output, "tuned mission")
+        check_writable(log, "run log")
+        if output is not None and output.resolve() == mission_file.resolve():
+            from ..errors import UsageError
+
+            raise UsageError("-o would overwrite the mission file itself", hint="write the tuned copy elsewhere")
+        mission = load_mission(mission_file)
+        ranges = randomize_spec(mission)
+        executor = make_executor(workers, scheduler)
+        runs_log = None
+        with executor:
+            if isinstance(executor, PoolExecutor):
+                executor.start(mission)
+            runs_log = (RunCsv(log, sorted({"control.pid.kp", "control.pid.ki", "control.pid.kd", *ranges}),
+                               extra_columns=("evaluation", "stage", "value")) if log is not None else None)
+            done = 0
+
+            def on_record(number: int, stage: str, value: float, rec: Any) -> None:
+                nonlocal done
+                done += 1
+                if runs_log is not None:
+                    runs_log.add(rec, {"evaluation": number, "stage": stage, "value": value}, key=(number,))
+                advance()
+                if rec.failed:
+                    err.print(f"[yellow]run seed {rec.seed} ({stage} {value:g}) raised:[/] {rec.error}",
+                              markup=True, highlight=False)
+
+            # the bar counts runs; the total is an upper bound (stages stop early)
+            from ..tuning import LADDERS
+
+            bound = seeds * (1 + sum(len(v) for v in LADDERS.values())) + 2 * check_seeds
+            try:
+                with progress_bar(bound, f"tuning {mission.name}") as advance:
+                    result = run_tune(mission, executor=executor, seeds=seeds, check_seeds=check_seeds,
+                                      patience=patience, on_record=on_record)
+            finally:
+                if runs_log is not None:
+                    runs_log.finish()
+        data = result.to_json()
+        data["mission"] = mission.name
+        scheme_set = mission.scheme != "pid"
+        data["scheme_set"] = scheme_set
+        wrote = False
+        if output is not None and not result.interrupted:
+            write_gains(mission_file, output, result.gains, scheme="pid" if scheme_set else None)
+            wrote = True
+        if json_out:
+            emit_json(data)
+        else:
+            from ..report.batch_report import tune_summary
+
+            out.print(tune_summary(data, mission=mission.name))
+            if scheme_set:
+                out.print(f"note: the mission uses the {mission.scheme} scheme; the tuned copy sets control.scheme: pid")
+            if wrote:
+                out.print(f"wrote tuned mission {output}")
+            if log is not None:
+                out.print(f"wrote run log {log}")
+        if result.interrupted:
+            err.print(f"interrupted after {len(result.steps)} steps ({result.runs} runs)"
+                      + (f", runs kept in {log}" if log else "") + "; no tuned mission written", highlight=False)
+            raise typer.Exit(EXIT_INTERRUPT)

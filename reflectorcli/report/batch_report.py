@@ -1,0 +1,172 @@
+"""Batch, study and tuning results for people: rich tables and matplotlib plots.
+
+Tables are renderables (the CLI prints them); plots are written with
+:func:`reflectorcli.report.plots.save_figure` (atomic, byte-stable). matplotlib is imported only
+when a plot is drawn, so the tables cost nothing extra.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from rich.console import Group, RenderableType
+from rich.table import Table
+from rich.text import Text
+
+__all__ = ["batch_summary", "study_summary", "tune_summary", "plot_batch", "plot_study"]
+
+
+def _m(v: Any, digits: int = 4) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return f"{v:.{digits}f}"
+
+
+def _pct(v: Any) -> str:
+    return "–" if v is None else f"{100 * v:.1f} %"
+
+
+def batch_summary(stats: Mapping[str, Any], *, mission: str, executor: str = "", workers: int = 1) -> RenderableType:
+    """Success rate, error percentiles and mismatch events of a batch (``aggregate`` output)."""
+    n, ok = stats["runs"], stats["ok"]
+    head = Text.assemble(
+        ("Batch ", "bold"), (mission, "bold cyan"), "  ",
+        f"{n} of {stats.get('planned', n)} runs · {ok} ok · {stats['failed']} failed · "
+        f"success {_pct(stats.get('success_rate'))}",
+        *( [f" · seeds {stats['seeds'][0]}–{stats['seeds'][1]}"] if stats.get("seeds") else []),
+        f" · {executor} x{workers}" if executor else "",
+        f" · {stats['wall_time_s']:.1f} s",
+    )
+    table = Table(show_edge=False, title="Errors over the runs", title_justify="left")
+    table.add_column("figure")
+    for col in ("p50", "p95", "max"):
+        table.add_column(col, justify="right")
+    for key, label in (("cross_track_rms_m", "cross-track RMS m"), ("cross_track_max_m", "cross-track max m"),
+                       ("position_rms_m", "position RMS m"), ("final_position_error_m", "final position error m")):
+        p = stats.get(key)
+        if p:
+            table.add_row(label, _m(p["p50"]), _m(p["p95"]), _m(p["max"]))
+    me = stats["mismatch_events"]
+    parts: list[RenderableType] = [head, table,
+                                   Text(f"mismatch events per run: mean {_m(me['mean'], 2)}, max {_m(me['max'], 0)}")]
+    if stats.get("interrupted"):
+        parts.append(Text(f"interrupted: {n} of {stats.get('planned', n)} runs finished", style="yellow"))
+    errors = stats.get("errors") or []
+    if errors:
+        t = Table(show_edge=False, title=f"Runs that raised ({len(errors)})", title_justify="left")
+        for col in ("run", "seed", "error"):
+            t.add_column(col)
+        for e in errors[:20]:
+            t.add_row(str(e["index"]), str(e["seed"]), e["error"] or "")
+        if len(errors) > 20:
+            t.add_row("…", "", f"{len(errors) - 20} more (see --json)")
+        parts.append(t)
+    not_ok = stats.get("not_ok") or []
+    if not_ok:
+        seeds = ", ".join(str(e["seed"]) for e in not_ok[:12]) + (" …" if len(not_ok) > 12 else "")
+        parts.append(Text(f"runs that missed a goal or left the road: seeds {seeds}", style="yellow"))
+    return Group(*parts)
+
+
+def study_summary(study: Mapping[str, Any], *, mission: str) -> RenderableType:
+    """One row per level of a robustness study: success rate and errors against the level."""
+    table = Table(show_edge=False, title=f"Study '{study['study']}' of {mission}: {study['label']}",
+                  title_justify="left")
+    table.add_column(study["parameter"], justify="right")
+    for col in ("runs", "success", "xt RMS p50 m", "xt RMS p95 m", "xt max m", "pos RMS p50 m",
+                "pos RMS p95 m", "mismatch mean", "raised"):
+        table.add_column(col, justify="right")
+    for lv in study["levels"]:
+        table.add_row(f"{lv['level']:g}", str(lv["runs"]), _pct(lv["success_rate"]),
+                      _m(lv["cross_track_rms_m"]["p50"]), _m(lv["cross_track_rms_m"]["p95"]),
+                      _m(lv["cross_track_max_m"]["max"]), _m(lv["position_rms_m"]["p50"]),
+                      _m(lv["position_rms_m"]["p95"]), _m(lv["mismatch_events"]["mean"], 2),
+                      str(len(lv["errors"])))
+    return table
+
+
+def tune_summary(result: Mapping[str, Any], *, mission: str) -> RenderableType:
+    """The tuning stages (each candidate, its score) and the before/after figures."""
+    steps = Table(show_edge=False, title=f"Tuning {mission}: Kp alone, then Ki, then Kd", title_justify="left")
+    for col in ("stage", "value", "kp", "ki", "kd", "xt RMS m", "xt p95 m", "effort", "ok", "score", ""):
+        steps.add_column(col, justify="left" if col in ("stage", "") else "right")
+    for s in result["steps"]:
+        steps.add_row(s["stage"], f"{s['value']:g}", f"{s['gains_kp']:g}", f"{s['gains_ki']:g}", f"{s['gains_kd']:g}",
+                      _m(s["cross_track_rms_m"]), _m(s["cross_track_p95_m"]), _m(s["effort"], 2),
+                      f"{s['ok']}/{s['runs']}", _m(s["score"]), "kept" if s["accepted"] else "")
+    cmp_ = Table(show_edge=False, title="Held-out seeds (not used for tuning)", title_justify="left")
+    cmp_.add_column("")
+    for col in ("kp", "ki", "kd", "xt RMS m", "xt p95 m", "xt max m", "heading RMS °", "effort", "ok"):
+        cmp_.add_column(col, justify="right")
+    start, before, after = result["start"], result["before"], result["after"]
+    for label, gains, fig in (("mission's gains", start, before), ("tuned gains", result, after)):
+        if fig is None:
+            continue
+        cmp_.add_row(label, f"{gains['kp']:g}", f"{gains['ki']:g}", f"{gains['kd']:g}",
+                     _m(fig["cross_track_rms_m"]), _m(fig["cross_track_p95_m"]), _m(fig["cross_track_max_m"]),
+                     _m(fig["heading_rms_deg"], 2), _m(fig["effort"], 2), f"{fig['ok']}/{fig['runs']}")
+    parts: list[RenderableType] = [steps, cmp_]
+    imp = result.get("improvement")
+    if imp is not None:
+        parts.append(Text(f"cross-track RMS {'lower' if imp >= 0 else 'higher'} by {abs(imp) * 100:.1f} % "
+                          f"on {len(result['check_seeds'])} held-out seeds; {result['runs']} runs in "
+                          f"{result['wall_time_s']:.1f} s", style="green" if imp > 0 else "yellow"))
+    if result.get("kept_start"):
+        parts.append(Text("no candidate beat the mission's own gains on the tuning seeds: they are kept",
+                          style="yellow"))
+    if result.get("interrupted"):
+        parts.append(Text(f"interrupted after {len(result['steps'])} steps", style="yellow"))
+    return Group(*parts)
+
+
+def plot_batch(records: Sequence[Any], path: str | os.PathLike[str], *, title: str) -> None:
+    """Histograms of cross-track RMS and position RMS over the runs of a batch."""
+    from .plots import plt, save_figure
+
+    xt = [r.summary["tracking"]["cross_track_rms_m"] for r in records if r.summary is not None]
+    pos = [r.summary["localization"]["position_rms_m"] for r in records if r.summary is not None]
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), dpi=100)
+    for ax, values, label, colour in ((axes[0], xt, "cross-track RMS [m]", "#1565c0"),
+                                      (axes[1], pos, "position RMS [m]", "#2e7d32")):
+        finite = [v for v in values if v is not None and math.isfinite(v)]
+        if finite:
+            ax.hist(finite, bins=max(5, min(40, int(math.sqrt(len(finite))) * 2)), color=colour, alpha=0.85)
+            for q, ls in ((50, "-"), (95, "--")):
+                import numpy as np
+
+                ax.axvline(float(np.percentile(finite, q)), color="#333333", ls=ls, lw=0.8, label=f"p{q}")
+            ax.legend(fontsize=7, frameon=False)
+        else:
+            ax.text(0.5, 0.5, "no finished run", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xlabel(label)
+        ax.set_ylabel("runs")
+    fig.suptitle(title)
+    save_figure(fig, path)
+
+
+def plot_study(study: Mapping[str, Any], path: str | os.PathLike[str], *, title: str) -> None:
+    """Success rate and cross-track / position errors against the swept level."""
+    from .plots import plt, save_figure
+
+    levels = [lv["level"] for lv in study["levels"]]
+
+    def col(key: str, q: str) -> list[float]:
+        return [math.nan if lv[key][q] is None else lv[key][q] for lv in study["levels"]]
+
+    fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 3.8), dpi=100)
+    ax0.plot(levels, [100 * (lv["success_rate"] or 0.0) for lv in study["levels"]], marker="o", color="#2e7d32")
+    ax0.set_ylim(-5, 105)
+    ax0.set_ylabel("success rate [%]")
+    ax0.set_xlabel(study["label"])
+    ax1.plot(levels, col("cross_track_rms_m", "p50"), marker="o", color="#1565c0", label="cross-track RMS p50")
+    ax1.plot(levels, col("cross_track_rms_m", "p95"), marker="o", ls="--", color="#1565c0", label="cross-track RMS p95")
+    ax1.plot(levels, col("position_rms_m", "p50"), marker="s", color="#c62828", label="position RMS p50")
+    ax1.plot(levels, col("position_rms_m", "p95"), marker="s", ls="--", color="#c62828", label="position RMS p95")
+    ax1.set_ylabel("error [m]")
+    ax1.set_xlabel(study["label"])
+    ax1.legend(fontsize=7, frameon=False)
+    fig.suptitle(title)
+    save_figure(fig, path)
