@@ -1,0 +1,163 @@
+"""``reflectorcli locate``: pose fixes from reflector detections, many scans per call."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from .common import EXIT_FAIL, app, emit_json, err, handled, out
+
+__all__ = ["locate_cmd", "load_reflector_source", "fix_json"]
+
+#: Scans per vectorised batch: bounds memory (a few kB per scan) while keeping numpy busy.
+CHUNK = 4096
+
+
+def load_reflector_source(path: Path) -> tuple[Any, Any, str | None]:
+    """``(layout, lidar params or None, warning or None)`` from a layout file or a map file.
+
+    A map file is laid out on the fly; a layout file takes the lidar from the map it references
+    when that map can be read.
+    """
+    from ..errors import InputError
+    from ..layout import generate_layout, load_layout
+    from ..topology import load_map
+
+    try:
+        head = path.read_text(encoding="utf-8", errors="replace")[:4096]
+    except OSError:
+        head = ""
+    if "kind: reflectorcli/layout" not in head and "roads" in head:
+        topo = load_map(path)
+        return generate_layout(topo), topo.lidar, None
+    lay = load_layout(path)
+    if lay.map_path is not None:
+        try:
+            return lay, load_map(lay.map_path).lidar, None
+        except InputError:
+            return lay, None, (f"warning: cannot read the layout's map {lay.map_path}; using the default "
+                               "lidar noise (give --range-noise-m / --bearing-noise-deg)")
+    return lay, None, "warning: the layout names no map; using the default lidar noise"
+
+
+def _r6(v: float) -> float | None:
+    return None if not math.isfinite(v) else round(float(v), 6)
+
+
+def _g6(v: float) -> float | None:
+    return None if not math.isfinite(v) else float(f"{v:.6g}")
+
+
+def fix_json(fix: Any, ids_of: Any) -> dict[str, Any]:
+    """One ``locate --json`` fix object (CONTRACT.md), plus ``chi2``/``dof``."""
+    ok = bool(fix.ok)
+    return {
+        "ok": ok,
+        "x": _r6(fix.x) if ok else None,
+        "y": _r6(fix.y) if ok else None,
+        "heading_deg": _r6(math.degrees(fix.heading)) if ok else None,
+        "std_m": _g6(fix.std_m) if ok else None,
+        "used": ids_of(fix.used),
+        "rejected": int(fix.rejected),
+        "reason": fix.reason,
+        "chi2": _g6(fix.chi2) if math.isfinite(fix.chi2) else None,
+        "dof": int(fix.dof),
+    }
+
+
+@app.command("locate")
+def locate_cmd(
+    layout_file: Annotated[Path, typer.Argument(metavar="LAYOUT",
+                                                help="Layout file from `layout -o`, or a map file (laid out on the fly).")],
+    scans_file: Annotated[Path, typer.Argument(metavar="SCANS.json",
+                                               help='{"scans": [{"prior": [x_m, y_m, heading_deg], '
+                                                    '"detections": [[range_m, bearing_deg], ...]}]}')],
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
+    range_noise_m: Annotated[Optional[float], typer.Option(
+        "--range-noise-m", min=0.0, help="Lidar range noise (1 sigma, m); default from the map's lidar section.")] = None,
+    bearing_noise_deg: Annotated[Optional[float], typer.Option(
+        "--bearing-noise-deg", min=0.0, help="Lidar bearing noise (1 sigma, degrees); default from the map.")] = None,
+    max_range_m: Annotated[Optional[float], typer.Option(
+        "--max-range-m", min=0.0, help="Ignore detections farther than this; default the map's max_range_m.")] = None,
+    gate_m: Annotated[Optional[float], typer.Option(
+        "--gate-m", min=0.0, help="Largest position error of the priors that association tolerates "
+                                  "(default 0.3 x reflector spacing).")] = None,
+    heading_gate_deg: Annotated[float, typer.Option(
+        "--heading-gate-deg", min=0.0, help="Largest heading error of the priors that association tolerates.")] = 3.0,
+    max_rows: Annotated[int, typer.Option("--rows", min=1, help="Rows of the table (without --json).")] = 30,
+) -> None:
+    """Fix the lidar's pose from reflector detections: association with the prior through a
+    KD-tree (near reflectors first), weighted least squares on ranges and bearings, and refusal
+    with a reason when fewer than two reflectors associate, the association is ambiguous, the
+    residuals do not fit the lidar's noise or the fix contradicts the prior. Exit 0 when every
+    scan is fixed, 1 when some are refused.
+
+    Example: reflectorcli locate out/paper.layout.yaml scans.json --json
+    """
+    with handled():
+        import numpy as np
+
+        from ..localize import Localizer
+        from ..scanlog import load_scans
+        from ..topology import LidarParams
+
+        t0 = time.perf_counter()
+        lay, lidar, warning = load_reflector_source(layout_file)
+        if lidar is None:
+            lidar = LidarParams(30.0, 0.1, math.radians(0.25), 0.01, math.radians(0.1), 10.0, 0.3)
+            if warning and range_noise_m is None and bearing_noise_deg is None:
+                err.print(warning, markup=False)
+        if range_noise_m is not None:
+            lidar = replace(lidar, range_noise=range_noise_m)
+        if bearing_noise_deg is not None:
+            lidar = replace(lidar, bearing_noise=math.radians(bearing_noise_deg))
+        if max_range_m is not None:
+            lidar = replace(lidar, max_range=max_range_m)
+        scans = load_scans(scans_file)
+        loc = Localizer.from_layout(lay, lidar, prior_position_gate_m=gate_m,
+                                    prior_heading_gate_rad=math.radians(heading_gate_deg))
+        t1 = time.perf_counter()
+        fixes = []
+        for s in range(0, len(scans), CHUNK):
+            e = min(s + CHUNK, len(scans))
+            n = int(scans.counts[s:e].max()) if e > s else 0
+            fb = loc.locate_batch(scans.priors[s:e], scans.ranges[s:e, : max(n, 1)], scans.bearings[s:e, : max(n, 1)])
+            fixes.extend(fb.fixes())
+        t2 = time.perf_counter()
+        n_ok = sum(f.ok for f in fixes)
+        code = 0 if n_ok == len(fixes) else EXIT_FAIL
+        if json_out:
+            emit_json({"fixes": [fix_json(f, loc.ids_of) for f in fixes]})
+            raise typer.Exit(code)
+        from rich.table import Table
+
+        tab = Table(title=f"{len(fixes):,} scans · {n_ok:,} fixed · {len(fixes) - n_ok:,} refused · "
+                          f"{len(lay):,} reflectors · {(t2 - t1) * 1e3:.1f} ms to fix (load {(t1 - t0) * 1e3:.0f} ms)",
+                    title_justify="left", show_edge=False)
+        for col in ("scan", "ok", "x m", "y m", "heading °", "std mm", "used", "rejected", "reason"):
+            tab.add_column(col, justify="left" if col in ("ok", "reason") else "right")
+        for k, f in enumerate(fixes[:max_rows]):
+            if f.ok:
+                tab.add_row(str(k), "[green]yes[/]", f"{f.x:.4f}", f"{f.y:.4f}", f"{math.degrees(f.heading):.3f}",
+                            f"{f.std_m * 1e3:.2f}", str(len(f.used)), str(f.rejected), "")
+            else:
+                tab.add_row(str(k), "[red]no[/]", "", "", "", "", str(len(f.used)), str(f.rejected), f.reason)
+        if len(fixes) > max_rows:
+            tab.add_row(f"… {len(fixes) - max_rows:,} more (see --json)", "", "", "", "", "", "", "", "")
+        out.print(tab)
+        if fixes:
+            reasons: dict[str, int] = {}
+            for f in fixes:
+                if not f.ok:
+                    reasons[f.reason] = reasons.get(f.reason, 0) + 1
+            for reason, n in sorted(reasons.items(), key=lambda kv: -kv[1]):
+                out.print(f"refused {n:,}: {reason}", markup=False)
+            std = np.array([f.std_m for f in fixes if f.ok])
+            if len(std):
+                out.print(f"position std: median {np.median(std) * 1e3:.2f} mm, max {std.max() * 1e3:.2f} mm")
+        raise typer.Exit(code)

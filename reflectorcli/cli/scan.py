@@ -1,0 +1,147 @@
+"""``reflectorcli scan``: reflectors in a real lidar log (ROS 1/2 bag, CSV), optionally located on a map."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from ..errors import UsageError
+from .common import app, emit_json, err, handled, out
+
+__all__ = ["scan_cmd", "parse_prior"]
+
+#: Reflector radius when neither --radius-m nor a map/layout gives one (the map default, 80 mm diameter).
+DEFAULT_RADIUS_M = 0.04
+
+
+def parse_prior(text: str) -> tuple[float, float, float]:
+    """``"x,y,heading_deg"`` -> ``(x, y, heading rad)``; :class:`UsageError` when malformed."""
+    parts = [p.strip() for p in text.split(",")]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        vals = []
+    if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
+        raise UsageError(f"--prior must be x,y,heading_deg (three numbers), got {text!r}", hint="e.g. --prior 1.5,0,90")
+    return vals[0], vals[1], math.radians(vals[2])
+
+
+def _r6(v: float) -> float:
+    return round(float(v), 6)
+
+
+@app.command("scan")
+def scan_cmd(
+    log: Annotated[Path, typer.Argument(metavar="LOG", help="ROS 1 .bag, ROS 2 bag directory (.db3/.mcap) or CSV "
+                                                           "(angle_deg,range_m,intensity[,frame][,t_s]).")],
+    radius_m: Annotated[Optional[float], typer.Option(
+        "--radius-m", min=0.0, help="Reflector cylinder radius (m); default: half the map's reflector diameter, "
+                                    "else 0.04.")] = None,
+    threshold: Annotated[Optional[float], typer.Option(
+        "--threshold", help="Intensity threshold of reflector beams; default: chosen from the log.")] = None,
+    topic: Annotated[Optional[str], typer.Option("--topic", help="LaserScan topic of a bag with several.")] = None,
+    map_file: Annotated[Optional[Path], typer.Option("--map", help="Map file: locate every frame against its layout.")] = None,
+    layout_file: Annotated[Optional[Path], typer.Option("--layout", help="Layout file to locate against (instead of --map).")] = None,
+    prior: Annotated[Optional[str], typer.Option(
+        "--prior", metavar="X,Y,HEADING_DEG", help="Lidar pose before the first frame (needed with --map/--layout); "
+                                                   "later frames start from the previous fix.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
+    max_rows: Annotated[int, typer.Option("--rows", min=1, help="Rows of the table (without --json).")] = 30,
+) -> None:
+    """Find reflectors in a real lidar log: intensity threshold (given or chosen from the data),
+    clusters of neighbouring beams, centre of a cylinder of known radius (range to the centre,
+    not the surface). With --map or --layout and --prior, also fix the pose in every frame.
+
+    Example: reflectorcli scan recording.bag --radius-m 0.045 --json
+    """
+    with handled():
+        import numpy as np
+
+        from ..scanlog import read_log, scan_log
+
+        if map_file is not None and layout_file is not None:
+            raise UsageError("give --map or --layout, not both")
+        locate_against = map_file or layout_file
+        if locate_against is not None and prior is None:
+            raise UsageError("--map/--layout needs --prior x,y,heading_deg", hint="e.g. --prior 0,0,90")
+        if prior is not None and locate_against is None:
+            raise UsageError("--prior needs --map or --layout to locate against")
+        pose0 = parse_prior(prior) if prior is not None else None
+        loc = lay = None
+        if locate_against is not None:
+            from ..localize import Localizer
+            from .locate import load_reflector_source
+
+            lay, lidar, warning = load_reflector_source(locate_against)
+            if lidar is None:
+                from ..topology import LidarParams
+
+                lidar = LidarParams(30.0, 0.1, math.radians(0.25), 0.01, math.radians(0.1), 10.0, 0.3)
+                if warning:
+                    err.print(warning, markup=False)
+            loc = Localizer.from_layout(lay, lidar)
+        radius = radius_m if radius_m is not None else (lay.diameter / 2 if lay is not None else DEFAULT_RADIUS_M)
+        frames = read_log(log, topic=topic)
+        res = scan_log(frames, radius=radius, threshold=threshold)
+        for w in res.warnings:
+            err.print(f"warning: {w}", markup=False)
+        fixes: list[dict[str, Any]] = []
+        if loc is not None and pose0 is not None:
+            from .locate import fix_json
+
+            p = pose0
+            for k, d in enumerate(res.detections):
+                f = loc.locate(p, d.ranges, d.bearings)
+                if f.ok:
+                    p = (f.x, f.y, f.heading)
+                fixes.append({"frame": k, "t": _r6(frames[k].t), **fix_json(f, loc.ids_of)})
+        if json_out:
+            obj: dict[str, Any] = {
+                "frames": len(frames),
+                "detections": [
+                    {"frame": k, "t": _r6(frames[k].t), "range_m": _r6(r), "bearing_deg": _r6(math.degrees(b)),
+                     "hits": int(h), "intensity": float(i), "surface_range_m": _r6(s)}
+                    for k, d in enumerate(res.detections)
+                    for r, b, h, i, s in zip(d.ranges.tolist(), d.bearings.tolist(), d.hits.tolist(),
+                                             d.intensity.tolist(), d.surface.tolist())
+                ],
+                "radius_m": radius,
+                "threshold": float(res.threshold) if math.isfinite(res.threshold) else None,
+                "threshold_method": res.threshold_method,
+                "rejected_clusters": int(sum(d.rejected for d in res.detections)),
+                "warnings": list(res.warnings),
+            }
+            if fixes:
+                obj["fixes"] = fixes
+            emit_json(obj)
+            return
+        from rich.table import Table
+
+        n_det = np.array([len(d) for d in res.detections], int)
+        thr = f"{res.threshold:g}" if math.isfinite(res.threshold) else "none"
+        out.print(f"[bold]{log}[/]  {len(frames):,} frames · {int(n_det.sum()):,} reflector detections · "
+                  f"threshold {thr} ({res.threshold_method}) · radius {radius * 1e3:g} mm")
+        tab = Table(show_edge=False)
+        for col in ("frame", "t s", "range m", "bearing °", "hits", "intensity", "surface m"):
+            tab.add_column(col, justify="right")
+        shown = 0
+        for k, d in enumerate(res.detections):
+            for r, b, h, i, s in zip(d.ranges, d.bearings, d.hits, d.intensity, d.surface):
+                if shown < max_rows:
+                    tab.add_row(str(k), f"{frames[k].t:.3f}", f"{r:.4f}", f"{math.degrees(b):.3f}", str(h),
+                                f"{i:g}", f"{s:.4f}")
+                shown += 1
+        if shown > max_rows:
+            tab.add_row(f"… {shown - max_rows:,} more (see --json)", "", "", "", "", "", "")
+        out.print(tab)
+        if len(frames) and n_det.sum():
+            # a steady reflector in a static recording: the spread over frames is the noise
+            one = [d.ranges[int(np.argmax(d.hits))] for d in res.detections if len(d)]
+            out.print(f"strongest reflector per frame: median range {np.median(one):.4f} m, "
+                      f"spread (IQR) {np.subtract(*np.percentile(one, [75, 25])) * 1e3:.1f} mm")
+        if fixes:
+            ok = sum(f["ok"] for f in fixes)
+            out.print(f"located {ok:,} of {len(fixes):,} frames against {locate_against}")

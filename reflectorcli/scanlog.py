@@ -1,0 +1,617 @@
+"""Scan inputs: detection files for ``locate`` and real lidar logs for ``scan``.
+
+Detection files (``SCANS.json``, CONTRACT.md)::
+
+    {"scans": [{"prior": [x, y, heading_deg], "detections": [[range_m, bearing_deg], ...]}, ...]}
+
+:func:`load_scans` reads one into padded arrays (SI radians) with located errors
+(``file:line: scans[3].detections[2]: ...``) for JSON syntax errors and wrong shapes.
+
+Lidar logs (:func:`read_log`):
+
+- **ROS 1 bags** (``*.bag``) and **ROS 2 bags** (a directory with ``metadata.yaml``, or its
+  ``*.db3``/``*.mcap`` file), read with ``rosbags.highlevel.AnyReader`` (no ROS install):
+  ``sensor_msgs/msg/LaserScan`` messages of one topic (``topic=`` picks it when there are several).
+- **CSV** with the header ``angle_deg,range_m,intensity`` (one beam per row). Frames are told
+  apart by an optional integer ``frame`` column, or, without it, by blank lines between frames.
+  An optional ``t_s`` column gives each frame's time (the first row of the frame counts);
+  otherwise the frame's time is its index. ``#`` starts a comment line. Beams without a return
+  may have an empty, ``nan`` or ``inf`` range.
+
+Reflector extraction (:func:`extract_reflectors`), per frame:
+
+1. **Threshold** on intensity: given, or chosen from the whole log (:func:`choose_threshold`):
+   when most beams carry no return at all (intensity 0) the log was thresholded upstream and
+   every return counts; otherwise Kittler-Illingworth minimum-error thresholding on the log
+   intensities of the returns, which, unlike Otsu, copes with a bright class of a few beams
+   against a thousand of ordinary surfaces.
+2. **Clusters** of neighbouring beams above it (a gap of one beam is bridged; a range jump larger
+   than the reflector's radius starts a new cluster); clusters wider than the cylinder could be
+   are rejected.
+3. **Centre** of a cylinder of known radius: least-squares circle fit with the radius fixed
+   (Gauss-Newton on the centre), started behind the surface so it converges to the centre
+   farther from the lidar. The detection's range is the distance to the centre, not the surface.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import InputError, Issue, did_you_mean, format_path
+
+__all__ = [
+    "ScanSet",
+    "load_scans",
+    "LaserFrame",
+    "read_log",
+    "read_bag",
+    "read_csv",
+    "Detections",
+    "ScanResult",
+    "choose_threshold",
+    "kittler_illingworth",
+    "extract_reflectors",
+    "fit_cylinder",
+    "scan_log",
+    "CSV_COLUMNS",
+]
+
+CSV_COLUMNS = ("angle_deg", "range_m", "intensity")
+_LASERSCAN = "sensor_msgs/msg/LaserScan"
+
+
+# ============================================================================= SCANS.json
+
+
+@dataclass(frozen=True, eq=False)
+class ScanSet:
+    """Scans of a detection file: ``priors (S, 3)`` (heading in radians), ``ranges``/``bearings``
+    ``(S, N)`` padded with NaN (bearings in radians), ``counts (S,)`` detections per scan."""
+
+    file: str
+    priors: NDArray[np.float64]
+    ranges: NDArray[np.float64]
+    bearings: NDArray[np.float64]
+    counts: NDArray[np.int64]
+
+    def __len__(self) -> int:
+        return len(self.priors)
+
+
+def _json_lines(text: str) -> dict[tuple[str | int, ...], int]:
+    """Line (1-based) of every value of a valid JSON document, keyed by its path.
+
+    A small scanner that only runs when a problem has to be located, so the fast path can use
+    :func:`json.loads`.
+    """
+    lines: dict[tuple[str | int, ...], int] = {}
+    i, n, line = 0, len(text), 1
+
+    def ws() -> None:
+        nonlocal i, line
+        while i < n and text[i] in " \t\r\n":
+            if text[i] == "\n":
+                line += 1
+            i += 1
+
+    def string() -> str:
+        nonlocal i
+        j = i + 1
+        while j < n:
+            ch = text[j]
+            if ch == "\\":
+                j += 2
+                continue
+            if ch == '"':
+                break
+            j += 1
+        s = json.loads(text[i: j + 1])
+        i = j + 1
+        return str(s)
+
+    def value(loc: tuple[str | int, ...]) -> None:
+        nonlocal i
+        ws()
+        lines[loc] = line
+        if i >= n:
+            return
+        ch = text[i]
+        if ch == "{":
+            i += 1
+            ws()
+            if i < n and text[i] == "}":
+                i += 1
+                return
+            while i < n:
+                ws()
+                key = string()
+                ws()
+                i += 1  # ':'
+                value((*loc, key))
+                ws()
+                if i < n and text[i] == ",":
+                    i += 1
+                    continue
+                i += 1  # '}'
+                return
+        elif ch == "[":
+            i += 1
+            ws()
+            if i < n and text[i] == "]":
+                i += 1
+                return
+            k = 0
+            while i < n:
+                value((*loc, k))
+                k += 1
+                ws()
+                if i < n and text[i] == ",":
+                    i += 1
+                    continue
+                i += 1  # ']'
+                return
+        elif ch == '"':
+            string()
+        else:
+            while i < n and text[i] not in ",]} \t\r\n":
+                i += 1
+
+    value(())
+    return lines
+
+
+def _is_num(v: Any) -> bool:
+    return type(v) in (int, float) and math.isfinite(v)
+
+
+def load_scans(path: str | os.PathLike[str]) -> ScanSet:
+    """Read a ``locate`` detection file; every problem as a located :class:`InputError` issue."""
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError.single(file, "scans file not found", hint="check the path") from None
+    except IsADirectoryError:
+        raise InputError.single(file, "is a directory, not a scans file") from None
+    except UnicodeDecodeError as exc:
+        raise InputError.single(file, f"not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:
+        raise InputError.single(file, f"cannot read: {exc.strerror}") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError.single(file, f"JSON syntax error: {exc.msg} (column {exc.colno})", line=exc.lineno,
+                                hint="check brackets, commas and quotes on this line and the one above") from None
+    except RecursionError:
+        raise InputError.single(file, "JSON nested too deeply") from None
+    problems: list[tuple[tuple[str | int, ...], str, str | None]] = []
+    example = 'e.g. {"scans": [{"prior": [1.0, 0.0, 90], "detections": [[2.5, 30.0], [2.7, -28.5]]}]}'
+    scans: list[Any] = []
+    if not isinstance(data, dict):
+        problems.append(((), "the scans file must be a JSON object with a 'scans' list", example))
+    elif "scans" not in data:
+        problems.append(((), "missing key 'scans'", example))
+    elif not isinstance(data["scans"], list):
+        problems.append((("scans",), "'scans' must be a list of scans", example))
+    else:
+        scans = data["scans"]
+        for key in data:
+            if key != "scans":
+                problems.append(((key,), f"unknown key '{key}'", "the file holds one key, 'scans'"))
+    S = len(scans)
+    priors = np.zeros((S, 3))
+    counts = np.zeros(S, np.int64)
+    dets: list[list[Any]] = []
+    for k, sc in enumerate(scans):
+        loc: tuple[str | int, ...] = ("scans", k)
+        if not isinstance(sc, dict):
+            problems.append((loc, "a scan must be an object with 'prior' and 'detections'", example))
+            dets.append([])
+            continue
+        for key in sc:
+            if key not in ("prior", "detections"):
+                guess = did_you_mean(str(key), ("prior", "detections"))
+                problems.append(((*loc, key), f"unknown key '{key}'",
+                                 f"did you mean '{guess}'?" if guess else "a scan has 'prior' and 'detections'"))
+        pr = sc.get("prior")
+        if pr is None:
+            problems.append((loc, "missing 'prior'", "the dead-reckoned pose [x_m, y_m, heading_deg]"))
+        elif not (isinstance(pr, list) and len(pr) == 3 and all(_is_num(v) for v in pr)):
+            problems.append(((*loc, "prior"), "'prior' must be three finite numbers [x_m, y_m, heading_deg]", None))
+        else:
+            priors[k] = (pr[0], pr[1], math.radians(pr[2]))
+        dl = sc.get("detections")
+        if dl is None:
+            problems.append((loc, "missing 'detections'", "a list of [range_m, bearing_deg] pairs (may be empty)"))
+            dets.append([])
+            continue
+        if not isinstance(dl, list):
+            problems.append(((*loc, "detections"), "'detections' must be a list of [range_m, bearing_deg]", None))
+            dets.append([])
+            continue
+        for j, d in enumerate(dl):
+            if type(d) is not list or len(d) != 2 or not (_is_num(d[0]) and _is_num(d[1])):
+                problems.append(((*loc, "detections", j), "a detection is [range_m, bearing_deg]: two finite numbers",
+                                 None))
+            elif d[0] <= 0:
+                problems.append(((*loc, "detections", j, 0), f"range must be positive, got {d[0]}", None))
+        counts[k] = len(dl)
+        dets.append(dl)
+    if problems:
+        lines = _json_lines(text)
+
+        def line_of(loc: tuple[str | int, ...]) -> int:
+            while loc and loc not in lines:
+                loc = loc[:-1]
+            return lines.get(loc, 1)
+
+        raise InputError(Issue(file, line_of(loc), format_path(loc), msg, hint) for loc, msg, hint in problems[:200])
+    N = int(counts.max()) if S else 0
+    ranges = np.full((S, max(N, 1)), np.nan)
+    bearings = np.full((S, max(N, 1)), np.nan)
+    if N:
+        flat = np.array([v for dl in dets for v in dl], float).reshape(-1, 2)
+        rows = np.repeat(np.arange(S), counts)
+        cols = np.arange(len(flat)) - np.repeat(np.cumsum(counts) - counts, counts)
+        ranges[rows, cols] = flat[:, 0]
+        bearings[rows, cols] = np.radians(flat[:, 1])
+    return ScanSet(file, priors, ranges, bearings, counts)
+
+
+# ============================================================================= lidar logs
+
+
+@dataclass(frozen=True, eq=False)
+class LaserFrame:
+    """One lidar sweep: beam angles (rad, CCW from forward), ranges (m, NaN = no return),
+    intensities (NaN when the log has none), time ``t`` (s)."""
+
+    t: float
+    angles: NDArray[np.float64]
+    ranges: NDArray[np.float64]
+    intensities: NDArray[np.float64]
+    range_min: float = 0.0
+    range_max: float = math.inf
+
+
+def _ros2_bag_dir(path: Path) -> Path | None:
+    if path.is_dir() and (path / "metadata.yaml").exists():
+        return path
+    if path.suffix in (".db3", ".mcap") and (path.parent / "metadata.yaml").exists():
+        return path.parent
+    return None
+
+
+def read_log(path: str | os.PathLike[str], *, topic: str | None = None) -> list[LaserFrame]:
+    """Frames of a lidar log: ROS 1 bag, ROS 2 bag (directory, ``.db3`` or ``.mcap``) or CSV."""
+    p = Path(path)
+    if not p.exists():
+        raise InputError.single(str(p), "log not found", hint="check the path")
+    if p.suffix.lower() == ".csv":
+        return read_csv(p)
+    if p.suffix == ".bag" or _ros2_bag_dir(p) is not None:
+        return read_bag(p, topic=topic)
+    if p.is_dir():
+        raise InputError.single(str(p), "directory is not a ROS 2 bag (no metadata.yaml)",
+                                hint="give a ROS 2 bag directory, a ROS 1 .bag file or a .csv log")
+    raise InputError.single(str(p), f"unknown log format '{p.suffix or p.name}'",
+                            hint="supported: ROS 1 .bag, ROS 2 bag directory (.db3/.mcap), .csv")
+
+
+def read_bag(path: str | os.PathLike[str], *, topic: str | None = None) -> list[LaserFrame]:
+    """``LaserScan`` frames of one topic of a ROS 1 or ROS 2 bag, in recording order."""
+    from rosbags.highlevel import AnyReader
+
+    p = Path(path)
+    bag = _ros2_bag_dir(p) or p
+    file = str(p)
+    frames: list[LaserFrame] = []
+    try:
+        with AnyReader([bag]) as reader:
+            scans = [c for c in reader.connections if c.msgtype == _LASERSCAN]
+            topics = sorted({c.topic for c in scans})
+            if not topics:
+                have = sorted({f"{c.topic} ({c.msgtype})" for c in reader.connections})
+                raise InputError.single(file, "no sensor_msgs/LaserScan topic in the bag",
+                                        hint="topics: " + (", ".join(have) or "none"))
+            if topic is None:
+                if len(topics) > 1:
+                    raise InputError.single(file, f"{len(topics)} LaserScan topics: " + ", ".join(topics),
+                                            hint="choose one with --topic")
+                topic = topics[0]
+            elif topic not in topics:
+                guess = did_you_mean(topic, topics)
+                raise InputError.single(file, f"no LaserScan topic '{topic}'",
+                                        hint=f"did you mean '{guess}'?" if guess else "topics: " + ", ".join(topics))
+            conns = [c for c in scans if c.topic == topic]
+            for conn, stamp, raw in reader.messages(connections=conns):
+                m = reader.deserialize(raw, conn.msgtype)
+                rng = np.asarray(m.ranges, float)
+                n = len(rng)
+                ang = float(m.angle_min) + float(m.angle_increment) * np.arange(n)
+                inten = np.asarray(m.intensities, float)
+                if len(inten) != n:
+                    inten = np.full(n, np.nan)
+                hs = m.header.stamp
+                t = hs.sec + hs.nanosec * 1e-9 if (hs.sec or hs.nanosec) else stamp * 1e-9
+                rmin, rmax = float(m.range_min), float(m.range_max)
+                bad = ~np.isfinite(rng) | (rng < rmin) | (rng > rmax)
+                frames.append(LaserFrame(float(t), ang, np.where(bad, np.nan, rng), inten, rmin, rmax))
+    except InputError:
+        raise
+    except Exception as exc:  # rosbags raises its own error types for damaged bags
+        raise InputError.single(file, f"cannot read the bag: {type(exc).__name__}: {exc}",
+                                hint="is it a complete ROS 1 .bag or ROS 2 bag directory?") from None
+    return frames
+
+
+def read_csv(path: str | os.PathLike[str]) -> list[LaserFrame]:
+    """Frames of a CSV log (see the module docstring for the framing)."""
+    file = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError.single(file, f"not UTF-8 text ({exc.reason})") from None
+    except OSError as exc:
+        raise InputError.single(file, f"cannot read: {exc.strerror}") from None
+    lines = text.splitlines()
+    head_no = next((k for k, ln in enumerate(lines) if ln.strip() and not ln.lstrip().startswith("#")), None)
+    hint = "the first line names the columns: angle_deg,range_m,intensity[,frame][,t_s]"
+    if head_no is None:
+        raise InputError.single(file, "CSV log is empty", hint=hint)
+    header = [h.strip() for h in next(csv.reader([lines[head_no]]))]
+    issues: list[Issue] = []
+    for col in CSV_COLUMNS:
+        if col not in header:
+            guess = did_you_mean(col, header)
+            issues.append(Issue(file, head_no + 1, "header", f"missing column '{col}'",
+                                f"did you mean to name '{guess}' '{col}'?" if guess else hint))
+    for h in header:
+        if h not in (*CSV_COLUMNS, "frame", "t_s"):
+            guess = did_you_mean(h, (*CSV_COLUMNS, "frame", "t_s"))
+            issues.append(Issue(file, head_no + 1, "header", f"unknown column '{h}'",
+                                f"did you mean '{guess}'?" if guess else hint))
+    if issues:
+        raise InputError(issues)
+    col = {h: k for k, h in enumerate(header)}
+    has_frame = "frame" in col
+    rows: list[tuple[int, float, float, float, float]] = []  # frame key, angle, range, intensity, t
+    frame_key = 0
+    gap = False
+    for ln_no in range(head_no + 1, len(lines)):
+        raw = lines[ln_no]
+        if not raw.strip():
+            gap = True
+            continue
+        if raw.lstrip().startswith("#"):
+            continue
+        if gap and not has_frame and rows:
+            frame_key += 1
+        gap = False
+        cells = next(csv.reader([raw]))
+        if len(cells) != len(header):
+            issues.append(Issue(file, ln_no + 1, f"row {ln_no + 1}", f"{len(cells)} cells, header has {len(header)}"))
+            continue
+        vals: dict[str, float] = {}
+        for name, k in col.items():
+            cell = cells[k].strip()
+            if name == "range_m" and cell.lower() in ("", "nan", "inf", "+inf"):
+                vals[name] = math.nan
+                continue
+            try:
+                vals[name] = float(cell)
+            except ValueError:
+                issues.append(Issue(file, ln_no + 1, name, f"not a number: {cell!r}"))
+                continue
+            if not math.isfinite(vals[name]):
+                issues.append(Issue(file, ln_no + 1, name, f"must be finite, got {cell!r}"))
+        if len(vals) != len(col):
+            continue
+        if has_frame:
+            if vals["frame"] != int(vals["frame"]):
+                issues.append(Issue(file, ln_no + 1, "frame", f"frame must be an integer, got {cells[col['frame']]!r}"))
+                continue
+            key = int(vals["frame"])
+        else:
+            key = frame_key
+        if not math.isnan(vals["range_m"]) and vals["range_m"] < 0:
+            issues.append(Issue(file, ln_no + 1, "range_m", f"range must not be negative, got {vals['range_m']}"))
+            continue
+        rows.append((key, vals["angle_deg"], vals["range_m"], vals["intensity"], vals.get("t_s", math.nan)))
+        if len(issues) > 200:
+            break
+    if issues:
+        raise InputError(issues)
+    if not rows:
+        raise InputError.single(file, "CSV log has no beams", line=head_no + 1, hint=hint)
+    arr = np.array(rows, float)
+    keys = arr[:, 0].astype(np.int64)
+    frames: list[LaserFrame] = []
+    # frames in order of first appearance; beams of a frame sorted by angle
+    _, first = np.unique(keys, return_index=True)
+    for fi, start in enumerate(np.sort(first)):
+        sel = keys == keys[start]
+        a = arr[sel]
+        a = a[np.argsort(a[:, 1], kind="stable")]
+        t = float(a[0, 4]) if "t_s" in col else float(fi)
+        frames.append(LaserFrame(t, np.radians(a[:, 1]), a[:, 2], a[:, 3]))
+    return frames
+
+
+# ============================================================================= extraction
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """Reflectors found in one frame: centre ``ranges`` (m), ``bearings`` (rad), beams per
+    reflector (``hits``), peak intensity and nearest surface range."""
+
+    ranges: NDArray[np.float64]
+    bearings: NDArray[np.float64]
+    hits: NDArray[np.int64]
+    intensity: NDArray[np.float64]
+    surface: NDArray[np.float64]
+    #: clusters above the threshold that could not be a cylinder of the given radius
+    rejected: int = 0
+
+    def __len__(self) -> int:
+        return len(self.ranges)
+
+
+@dataclass(frozen=True, eq=False)
+class ScanResult:
+    """Every frame's detections and how they were found."""
+
+    frames: tuple[LaserFrame, ...]
+    detections: tuple[Detections, ...]
+    threshold: float
+    threshold_method: str
+    radius: float
+    warnings: tuple[str, ...] = field(default=())
+
+
+def kittler_illingworth(values: NDArray[np.float64], bins: int = 256) -> float | None:
+    """Minimum-error threshold (Kittler & Illingworth 1986) of a sample; None when it has no two classes."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if len(v) < 4 or v.max() <= v.min():
+        return None
+    h, e = np.histogram(v, bins=bins)
+    c = (e[:-1] + e[1:]) / 2
+    p = h / h.sum()
+    P0 = np.cumsum(p)
+    P1 = 1 - P0
+    m0 = np.cumsum(p * c)
+    s0 = np.cumsum(p * c * c)
+    with np.errstate(all="ignore"):
+        mu0, mu1 = m0 / P0, (m0[-1] - m0) / P1
+        v0 = s0 / P0 - mu0**2
+        v1 = (s0[-1] - s0) / P1 - mu1**2
+        J = 1 + P0 * np.log(v0) + P1 * np.log(v1) - 2 * (P0 * np.log(P0) + P1 * np.log(P1))
+    # a class narrower than one bin is a histogram artefact, not a Gaussian
+    width2 = (e[1] - e[0]) ** 2
+    ok = (P0 > 0) & (P1 > 1e-12) & (v0 > width2) & (v1 > width2)
+    if not ok.any():
+        return None
+    J = np.where(ok, J, np.inf)
+    return float(e[int(np.argmin(J)) + 1])
+
+
+def choose_threshold(frames: Sequence[LaserFrame]) -> tuple[float, str]:
+    """An intensity threshold for reflector beams, from the whole log: ``(threshold, method)``."""
+    inten = np.concatenate([f.intensities for f in frames]) if frames else np.zeros(0)
+    inten = inten[np.isfinite(inten)]
+    if len(inten) == 0:
+        return math.nan, "none (the log has no intensities)"
+    returns = inten[inten > 0]
+    if len(returns) == 0:
+        return math.inf, "none (no beam has any intensity)"
+    if len(returns) < 0.5 * len(inten):
+        # most beams carry nothing: the log was thresholded upstream; every return is a reflector
+        return float(returns.min()), "segmented log (background zeroed): every return"
+    t = kittler_illingworth(np.log(returns))
+    if t is None:
+        return math.inf, "none (one intensity class only)"
+    return float(math.exp(t)), "minimum-error (Kittler-Illingworth) on log intensity"
+
+
+def fit_cylinder(angles: NDArray[np.float64], ranges: NDArray[np.float64], radius: float,
+                 iterations: int = 20) -> tuple[float, float]:
+    """Centre ``(range, bearing)`` of a cylinder of known ``radius`` from surface points.
+
+    Least squares on ``|p_i - c| - radius`` over the centre ``c`` (Gauss-Newton), started at the
+    nearest surface range plus the radius along the mean bearing. One beam: its range plus the
+    radius, on its bearing.
+    """
+    a = np.asarray(angles, float)
+    r = np.asarray(ranges, float)
+    if len(r) == 1:
+        return float(r[0] + radius), float(a[0])
+    x, y = r * np.cos(a), r * np.sin(a)
+    b0 = math.atan2(float(np.sin(a).mean()), float(np.cos(a).mean()))
+    d0 = float(r.min()) + radius
+    c = np.array([d0 * math.cos(b0), d0 * math.sin(b0)])
+    for _ in range(iterations):
+        dx, dy = x - c[0], y - c[1]
+        dist = np.maximum(np.hypot(dx, dy), 1e-12)
+        res = dist - radius
+        J = np.stack([-dx / dist, -dy / dist], 1)
+        JTJ = J.T @ J
+        if abs(np.linalg.det(JTJ)) < 1e-18:  # points on a line through c: keep the start
+            break
+        step = np.linalg.solve(JTJ, -J.T @ res)
+        c = c + step
+        if float(np.hypot(*step)) < 1e-9:
+            break
+    d = float(np.hypot(*c))
+    if not math.isfinite(d) or d < float(r.min()):  # converged in front of the surface: refuse it
+        d, bearing = float(np.median(r)) + radius, b0
+    else:
+        bearing = math.atan2(float(c[1]), float(c[0]))
+    return d, bearing
+
+
+def _clusters(above: NDArray[np.bool_], ranges: NDArray[np.float64], max_jump: float) -> Iterator[NDArray[np.int64]]:
+    idx = np.flatnonzero(above)
+    if len(idx) == 0:
+        return
+    # split where more than one beam is missing or the range jumps
+    brk = (np.diff(idx) > 2) | (np.abs(np.diff(ranges[idx])) > max_jump)
+    starts = np.r_[0, np.flatnonzero(brk) + 1]
+    ends = np.r_[starts[1:], len(idx)]
+    for s, e in zip(starts, ends):
+        yield idx[s:e]
+
+
+def extract_reflectors(frame: LaserFrame, *, radius: float, threshold: float) -> Detections:
+    """Reflector centres in one frame (see the module docstring)."""
+    r = frame.ranges
+    inten = frame.intensities
+    with np.errstate(invalid="ignore"):
+        above = np.isfinite(r) & (inten >= threshold) & np.isfinite(inten)
+    out_r, out_b, out_h, out_i, out_s = [], [], [], [], []
+    rejected = 0
+    step = float(np.median(np.abs(np.diff(frame.angles)))) if len(frame.angles) > 1 else 0.0
+    for cl in _clusters(above, r, radius):
+        rr, aa = r[cl], frame.angles[cl]
+        span = float(aa.max() - aa.min())
+        chord = float(rr.min()) * span
+        # the cylinder shows at most its diameter, plus one beam's width of footprint at each edge
+        if chord > 2.0 * radius + 2.0 * float(rr.max()) * step + 1e-9:
+            rejected += 1
+            continue
+        d, b = fit_cylinder(aa, rr, radius)
+        out_r.append(d)
+        out_b.append(b)
+        out_h.append(len(cl))
+        out_i.append(float(np.max(inten[cl])))
+        out_s.append(float(rr.min()))
+    return Detections(np.array(out_r, float), np.array(out_b, float), np.array(out_h, np.int64),
+                      np.array(out_i, float), np.array(out_s, float), rejected)
+
+
+def scan_log(frames: Sequence[LaserFrame], *, radius: float, threshold: float | None = None) -> ScanResult:
+    """Extract reflectors from every frame; threshold chosen from the log when not given."""
+    warnings: list[str] = []
+    if threshold is None:
+        thr, method = choose_threshold(frames)
+        if not math.isfinite(thr):
+            warnings.append(f"no intensity threshold could be chosen: {method}; give one with --threshold")
+    else:
+        thr, method = float(threshold), "given"
+    if frames and all(np.isnan(f.intensities).all() for f in frames):
+        warnings.append("the log has no intensities: reflectors cannot be told from other surfaces")
+    dets = tuple(extract_reflectors(f, radius=radius, threshold=thr) if math.isfinite(thr)
+                 else Detections(*(np.zeros(0),) * 2, np.zeros(0, np.int64), *(np.zeros(0),) * 2)
+                 for f in frames)
+    return ScanResult(tuple(frames), dets, thr, method, radius, tuple(warnings))
