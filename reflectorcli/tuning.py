@@ -4,8 +4,9 @@ The paper tunes by hand: **Kp alone** first, raised until the response is fast e
 oscillating; then a **small Ki**, raised slowly until the residual offset and the oscillation die
 out; then **Kd**, from small to larger, against the lag a loaded vehicle's inertia adds. This
 module does the same on ladders of candidate values, stage by stage, and keeps a value only when
-it improves the score by a margin: each stage raises its gain until the score has not improved
-for ``patience`` consecutive values.
+it improves the score by a margin (1 %): each stage raises its gain until the score has got
+worse for ``patience`` consecutive values (a value that changes nothing lets it go on) or the
+ladder ends.
 
 A candidate is scored over several seeds (the same seeds for every candidate, so candidates are
 compared on the same noise) and the mission's disturbances, including the random ranges of its
@@ -56,8 +57,8 @@ __all__ = [
 STAGES = ("kp", "ki", "kd")
 #: Candidate values of each gain, in the order the paper raises them (small to large).
 LADDERS: dict[str, tuple[float, ...]] = {
-    "kp": (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0),
-    "ki": (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5),
+    "kp": (0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0, 12.0, 16.0, 24.0, 32.0, 48.0, 64.0),
+    "ki": (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0),
     "kd": (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0, 100.0),
 }
 #: Held-out seeds start this far from the mission seed, disjoint from the tuning seeds.
@@ -110,7 +111,7 @@ class Evaluation:
             "cross_track_max_m": self.cross_track_max_m,
             "heading_rms_deg": self.heading_rms_deg,
             "position_rms_m": self.position_rms_m,
-            "effort": self.effort,
+            "effort_deg_per_m": self.effort,
             "score": self.score,
             "runs": self.runs,
             "ok": self.ok,
@@ -180,28 +181,45 @@ class TuneResult:
 
 
 def tune_task(mission: Any, task: RunTask) -> RunRecord:
-    """One tuning run (module level: it goes to pools and Dask workers). The summary gets an
-    ``effort`` figure: see :func:`_effort`."""
-    from .batch import simulate_task
+    """One tuning run (module level: it goes to pools and Dask workers). The run's summary
+    gains a ``control`` section with the steering effort measured on its trace:
+    ``correction_tv_deg_per_m``, how many degrees the heading correction changes per metre
+    driven (its total variation: every zig-zag counts), and ``correction_rms_deg``."""
+    t0 = time.perf_counter()
+    try:
+        from .sim import simulate
 
-    return simulate_task(mission, task)
+        m = mission.with_overrides(dict(task.overrides)) if task.overrides else mission
+        result = simulate(m, seed=task.seed, scheme=task.scheme, record_trace=True)
+        summary = result.summary()
+        corr = np.degrees(np.asarray(result.trace["correction_rad"], dtype=float)) if result.trace is not None else np.zeros(0)
+        corr = corr[np.isfinite(corr)]
+        dist = float(summary.get("distance_m") or 0.0)
+        tv = float(np.abs(np.diff(corr)).sum()) / dist if dist > 0 and corr.size > 1 else 0.0
+        rms = float(np.sqrt(np.mean(corr * corr))) if corr.size else 0.0
+        summary["control"] = {"correction_tv_deg_per_m": round(tv, 6), "correction_rms_deg": round(rms, 6)}
+    except Exception as exc:
+        from .batch import _describe_error
+
+        return RunRecord(task.index, task.seed, task.overrides, None, _describe_error(exc), time.perf_counter() - t0)
+    return RunRecord(task.index, task.seed, task.overrides, summary, None, time.perf_counter() - t0)
 
 
 def _effort(summary: Mapping[str, Any]) -> float:
-    """How hard the steering works in a run (degrees): RMS of the controller's heading
-    correction when the simulator reports it, else the RMS heading error about the road, which
-    grows with every zig-zag that noisy, aggressive gains cause."""
+    """Steering effort of a run, degrees of heading-correction change per metre driven (from
+    :func:`tune_task`); the RMS heading error when a summary lacks it."""
     control = summary.get("control")
     if isinstance(control, Mapping):
-        for key in ("correction_rms_deg", "effort_deg", "deflection_rms_deg"):
-            v = control.get(key)
-            if isinstance(v, (int, float)) and math.isfinite(v):
-                return float(v)
+        v = control.get("correction_tv_deg_per_m")
+        if isinstance(v, (int, float)) and math.isfinite(v):
+            return float(v)
     v = summary.get("tracking", {}).get("heading_rms_deg", 0.0)
     return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else 0.0
 
 
-#: Score weight of the effort term: metres of cross-track RMS per degree of effort.
+#: Score weight of the effort term: metres of cross-track RMS worth one degree of correction
+#: change per metre driven. A gain that halves a 4 mm error is worth a few deg/m more work;
+#: one that buys 0.1 mm with an oscillating command is not.
 EFFORT_WEIGHT_M_PER_DEG = 0.002
 
 
@@ -274,7 +292,7 @@ def tune(mission: Any, *, executor: Any, seeds: int = 4, check_seeds: int = 4,
     ladders
         Candidate values per stage (default :data:`LADDERS`), raised in order.
     patience
-        A stage stops after this many consecutive candidates that do not improve the score.
+        A stage stops after this many consecutive candidates that make the score worse.
     on_record, on_step
         Called with ``(evaluation number, stage, value, record)`` per finished run (stage
         ``start`` for the mission's own gains, ``check`` for the held-out runs) and with each
@@ -335,16 +353,21 @@ def tune(mission: Any, *, executor: Any, seeds: int = 4, check_seeds: int = 4,
             if ev is None:
                 return result(best.gains if best else start, None, None, ref, True)
             better = best is None or ev.score < best.score * (1.0 - MIN_IMPROVEMENT)
+            worse = best is not None and ev.score > best.score * (1.0 + MIN_IMPROVEMENT)
             step = TuneStep(stage, value, ev, better)
             steps.append(step)
             if on_step is not None:
                 on_step(step)
             if better:
                 best, current, misses = ev, cand, 0
-            else:
+            elif worse:
+                # raised too far (oscillation, effort): after `patience` worse values in a row
+                # the stage is over; values that change nothing let the raising go on
                 misses += 1
                 if misses >= patience:
                     break
+            else:
+                misses = 0
     assert best is not None
     kept = not best.score < ref.score
     final = start if kept else best.gains
@@ -496,7 +519,11 @@ def gains_yaml(text: str, gains: Gains, *, scheme: str | None = None,
             ref = Path(found[1].value)
             if ref.is_absolute():
                 continue
-            new = os.path.relpath(rebase[0].resolve() / ref, rebase[1].resolve())
+            target = (rebase[0].resolve() / ref).resolve()
+            to_dir = rebase[1].resolve()
+            # relative while the two share more than the root, else absolute (no ../../../x)
+            shared = Path(os.path.commonpath([target, to_dir]))
+            new = os.path.relpath(target, to_dir) if shared != Path(shared.anchor) else str(target)
             set_scalar(found[1], _quoted(Path(new).as_posix()))
     for start, end, new_text in sorted(edits, key=lambda e: (e[0], e[1]), reverse=True):
         text = text[:start] + new_text + text[end:]

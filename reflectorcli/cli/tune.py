@@ -21,7 +21,7 @@ def tune_cmd(
     check_seeds: Annotated[int, typer.Option("--check-seeds", min=1, max=1000,
                                              help="Held-out runs comparing the mission's gains with the tuned ones.")] = 4,
     patience: Annotated[int, typer.Option("--patience", min=1, max=20,
-                                          help="A stage stops after this many candidates that do not improve the score.")] = 2,
+                                          help="A stage stops after this many candidates in a row that make the score worse.")] = 2,
     workers: Annotated[Optional[int], typer.Option("--workers", "-w", min=1, max=1024,
                                                    help="Local worker processes (default: all cores; 1 runs in this process).")] = None,
     scheduler: Annotated[Optional[str], typer.Option("--scheduler", metavar="tcp://HOST:PORT",

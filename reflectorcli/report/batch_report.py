@@ -91,15 +91,15 @@ def study_summary(study: Mapping[str, Any], *, mission: str) -> RenderableType:
 def tune_summary(result: Mapping[str, Any], *, mission: str) -> RenderableType:
     """The tuning stages (each candidate, its score) and the before/after figures."""
     steps = Table(show_edge=False, title=f"Tuning {mission}: Kp alone, then Ki, then Kd", title_justify="left")
-    for col in ("stage", "value", "kp", "ki", "kd", "xt RMS m", "xt p95 m", "effort", "ok", "score", ""):
+    for col in ("stage", "value", "kp", "ki", "kd", "xt RMS m", "xt p95 m", "effort °/m", "ok", "score", ""):
         steps.add_column(col, justify="left" if col in ("stage", "") else "right")
     for s in result["steps"]:
         steps.add_row(s["stage"], f"{s['value']:g}", f"{s['gains_kp']:g}", f"{s['gains_ki']:g}", f"{s['gains_kd']:g}",
-                      _m(s["cross_track_rms_m"]), _m(s["cross_track_p95_m"]), _m(s["effort"], 2),
+                      _m(s["cross_track_rms_m"]), _m(s["cross_track_p95_m"]), _m(s["effort_deg_per_m"], 2),
                       f"{s['ok']}/{s['runs']}", _m(s["score"]), "kept" if s["accepted"] else "")
     cmp_ = Table(show_edge=False, title="Held-out seeds (not used for tuning)", title_justify="left")
     cmp_.add_column("")
-    for col in ("kp", "ki", "kd", "xt RMS m", "xt p95 m", "xt max m", "heading RMS °", "effort", "ok"):
+    for col in ("kp", "ki", "kd", "xt RMS m", "xt p95 m", "xt max m", "heading RMS °", "effort °/m", "ok"):
         cmp_.add_column(col, justify="right")
     start, before, after = result["start"], result["before"], result["after"]
     for label, gains, fig in (("mission's gains", start, before), ("tuned gains", result, after)):
@@ -107,7 +107,7 @@ def tune_summary(result: Mapping[str, Any], *, mission: str) -> RenderableType:
             continue
         cmp_.add_row(label, f"{gains['kp']:g}", f"{gains['ki']:g}", f"{gains['kd']:g}",
                      _m(fig["cross_track_rms_m"]), _m(fig["cross_track_p95_m"]), _m(fig["cross_track_max_m"]),
-                     _m(fig["heading_rms_deg"], 2), _m(fig["effort"], 2), f"{fig['ok']}/{fig['runs']}")
+                     _m(fig["heading_rms_deg"], 2), _m(fig["effort_deg_per_m"], 2), f"{fig['ok']}/{fig['runs']}")
     parts: list[RenderableType] = [steps, cmp_]
     imp = result.get("improvement")
     if imp is not None:
