@@ -323,3 +323,181 @@ class LayoutFile(Strict_):
     start_nodes: list[StartNodeSpec] = []
     reflectors: list[LayoutReflectorSpec]
     dropped: list[LayoutDroppedSpec] = []
+
+
+# ============================================================================= mission files
+# (issue 5, the mission runner: this section is owned by reflectorcli/sim; keep map models above)
+
+__all__ += [
+    "MissionStartSpec",
+    "VehicleSpec",
+    "SensorsSpec",
+    "LimitSpec",
+    "PidSpec",
+    "KalmanSpec",
+    "ControlSpec",
+    "LocalizationSpec",
+    "OutageSpec",
+    "DisturbanceSpec",
+    "SimSpec",
+    "BatchSpec",
+    "MissionFile",
+]
+
+Prob = Annotated[float, Strict(), Field(ge=0, le=1, allow_inf_nan=False)]
+#: Relative errors (wheel radius), e.g. 0.01 for one per cent; kept well below 1.
+RelErr = Annotated[float, Strict(), Field(gt=-0.2, lt=0.2, allow_inf_nan=False)]
+NodeRef = Annotated[str, Strict(), Field(min_length=1, max_length=64)]
+#: Speeds of a warehouse AGV: positive and below 10 m/s.
+Speed = Annotated[float, Strict(), Field(gt=0, le=10, allow_inf_nan=False)]
+
+
+def _bounded(lo: float, hi: float, *, lo_open: bool = False) -> Any:
+    if lo_open:
+        return Annotated[float, Strict(), Field(gt=lo, le=hi, allow_inf_nan=False)]
+    return Annotated[float, Strict(), Field(ge=lo, le=hi, allow_inf_nan=False)]
+
+
+class MissionStartSpec(Strict_):
+    """Where the task starts: a calibration node, in one of the method's three start cases."""
+
+    case: Literal["charger", "previous_target", "return_path"]
+    node: NodeRef
+    #: the AGV's heading on the node; default: along the first road of the route
+    heading_deg: _bounded(-360, 360) | None = None  # type: ignore[valid-type]
+
+
+class VehicleSpec(Strict_):
+    speed_mps: Speed = 1.0
+    slow_speed_mps: Speed = 0.3
+    accel_mps2: _bounded(0, 10, lo_open=True) = 0.5  # type: ignore[valid-type]
+    turn_rate_deg_s: _bounded(0, 720, lo_open=True) = 60.0  # type: ignore[valid-type]
+    turn_accel_deg_s2: _bounded(0, 3600, lo_open=True) = 120.0  # type: ignore[valid-type]
+    wheel_base_m: _bounded(0.05, 5) = 0.5  # type: ignore[valid-type]
+    #: the right wheel is this much larger than the odometer believes (0.01 = 1 %)
+    wheel_radius_mismatch: RelErr = 0.0
+    #: both wheels are this much larger than the odometer believes (wear, load): odometer error
+    wheel_radius_error: RelErr = 0.0
+    #: the vehicle turns this much per metre driven, left positive (caster, axle misalignment)
+    heading_bias_deg_per_m: _bounded(-10, 10) = 0.0  # type: ignore[valid-type]
+    #: first-order lag from commanded to actual turn rate (inertia)
+    steering_lag_s: _bounded(0, 5) = 0.2  # type: ignore[valid-type]
+    #: lateral offset at the start, left positive
+    initial_offset_m: _bounded(-0.5, 0.5) = 0.0  # type: ignore[valid-type]
+    #: heading error at the start, degrees, left positive
+    initial_heading_error_deg: _bounded(-10, 10) = 0.0  # type: ignore[valid-type]
+
+    @model_validator(mode="after")
+    def _speeds(self) -> VehicleSpec:
+        if self.slow_speed_mps > self.speed_mps:
+            raise ValueError(f"slow_speed_mps ({self.slow_speed_mps:g}) must not exceed speed_mps ({self.speed_mps:g})")
+        return self
+
+
+class SensorsSpec(Strict_):
+    compass_noise_deg: _bounded(0, 30) = 0.5  # type: ignore[valid-type]
+    compass_bias_deg: _bounded(-30, 30) = 0.0  # type: ignore[valid-type]
+    gyro_noise_deg_s: _bounded(0, 30) = 0.1  # type: ignore[valid-type]
+    gyro_bias_deg_s: _bounded(-30, 30) = 0.0  # type: ignore[valid-type]
+    #: relative noise of each odometer increment
+    odometer_noise: _bounded(0, 0.5) = 0.001  # type: ignore[valid-type]
+    #: probability that a visible reflector is missed in a scan
+    miss_prob: Prob = 0.0
+
+
+class LimitSpec(Strict_):
+    gain_deg_per_m: _bounded(0, 1000, lo_open=True) = 10.0  # type: ignore[valid-type]
+    deadband_m: _bounded(0, 1) = 0.03  # type: ignore[valid-type]
+    #: the correction angle is set back to 0 once the offset is within this of the centre (or crosses it)
+    release_m: _bounded(0, 1) = 0.005  # type: ignore[valid-type]
+    max_deflection_deg: _bounded(0, 90, lo_open=True) = 15.0  # type: ignore[valid-type]
+
+
+class PidSpec(Strict_):
+    kp: _bounded(0, 1000) = 1.0  # type: ignore[valid-type]
+    ki: _bounded(0, 1000) = 0.0  # type: ignore[valid-type]
+    kd: _bounded(0, 1000) = 0.0  # type: ignore[valid-type]
+    unit_deflection_deg_per_m: _bounded(0, 1000, lo_open=True) = 10.0  # type: ignore[valid-type]
+    max_deflection_deg: _bounded(0, 90, lo_open=True) = 15.0  # type: ignore[valid-type]
+
+
+class KalmanSpec(Strict_):
+    """The optimised scheme's filter on the lidar offset and heading error."""
+
+    #: random walk of the offset, metres per square-root metre driven
+    offset_noise_m: _bounded(0, 1) = 0.002  # type: ignore[valid-type]
+    #: random walk of the heading error, degrees per square-root metre driven
+    heading_noise_deg: _bounded(0, 90) = 0.3  # type: ignore[valid-type]
+    #: measurements further than this many standard deviations from the prediction are rejected
+    gate_sigma: _bounded(0, 100, lo_open=True) = 3.5  # type: ignore[valid-type]
+
+
+class ControlSpec(Strict_):
+    #: auto: limit when the map's spacing_m >= 1.0, else pid; none: heading hold only (diagnostics)
+    scheme: Literal["auto", "limit", "pid", "none"] = "auto"
+    #: inner heading loop: commanded turn rate per radian of heading error
+    heading_gain_per_s: _bounded(0, 100, lo_open=True) = 3.0  # type: ignore[valid-type]
+    limit: LimitSpec = LimitSpec()
+    pid: PidSpec = PidSpec()
+    kalman: KalmanSpec = KalmanSpec()
+
+
+class LocalizationSpec(Strict_):
+    mismatch_threshold_m: _bounded(0, 10, lo_open=True) = 0.05  # type: ignore[valid-type]
+    #: share of an agreeing lidar fix blended into dead reckoning (1: reset to the fix)
+    fix_gain: _bounded(0, 1, lo_open=True) = 0.5  # type: ignore[valid-type]
+    #: scans averaged for the calibration at the start node
+    calibration_scans: Annotated[int, Strict(), Field(ge=1, le=100)] = 5
+    #: fixes whose position standard deviation exceeds this are not used
+    max_fix_std_m: _bounded(0, 10, lo_open=True) = 0.05  # type: ignore[valid-type]
+    #: time constant of the compass in the heading estimate (gyro in between)
+    compass_time_constant_s: _bounded(0, 1000, lo_open=True) = 2.0  # type: ignore[valid-type]
+
+
+class OutageSpec(Strict_):
+    """A zone where the lidar sees no reflector (dust, a door left open, a blind spot)."""
+
+    id: Id
+    rect: Annotated[list[Num], Len(4, 4)]
+
+
+class DisturbanceSpec(Strict_):
+    #: multiplies the map's interference (sunlight) false returns per scan
+    sunlight_scale: _bounded(0, 100) = 1.0  # type: ignore[valid-type]
+    #: extra interference zones, as in the map
+    interference: list[InterferenceSpec] = []
+    lidar_outages: list[OutageSpec] = []
+
+
+class SimSpec(Strict_):
+    dt_s: _bounded(0.001, 0.2) = 0.02  # type: ignore[valid-type]
+    #: simulated time limit; default from the route length at slow speed
+    max_time_s: _bounded(0, 86_400, lo_open=True) | None = None  # type: ignore[valid-type]
+    #: a goal counts as reached when the vehicle stops this close to its node
+    goal_tolerance_m: _bounded(0, 1, lo_open=True) = 0.05  # type: ignore[valid-type]
+
+
+class BatchSpec(Strict_):
+    """Monte Carlo settings (``reflectorcli batch``): dotted override path -> ``[low, high]``."""
+
+    randomize: dict[Annotated[str, Strict()], Annotated[list[Num], Len(2, 2)]] = {}
+
+
+class MissionFile(Strict_):
+    """A mission file (``missions/*.yaml``), CONTRACT.md."""
+
+    name: Annotated[str, Strict(), Field(min_length=1)]
+    #: map file, relative to the mission file
+    map: Annotated[str, Strict(), Field(min_length=1)]
+    #: optional layout file (e.g. as built), relative to the mission file; default: the map's plan
+    layout: Annotated[str, Strict(), Field(min_length=1)] | None = None
+    seed: Annotated[int, Strict(), Field(ge=0, lt=2**63)] = 0
+    start: MissionStartSpec
+    goals: Annotated[list[NodeRef], Len(1, 10_000)]
+    vehicle: VehicleSpec = VehicleSpec()
+    sensors: SensorsSpec = SensorsSpec()
+    control: ControlSpec = ControlSpec()
+    localization: LocalizationSpec = LocalizationSpec()
+    disturbance: DisturbanceSpec = DisturbanceSpec()
+    sim: SimSpec = SimSpec()
+    batch: BatchSpec = BatchSpec()

@@ -1,0 +1,64 @@
+"""``reflectorcli run``: one mission in the simulator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from .common import EXIT_FAIL, app, check_writable, emit_json, handled, out
+
+
+@app.command("run")
+def run_cmd(
+    mission_file: Annotated[Path, typer.Argument(metavar="MISSION", help="Mission file (YAML), e.g. missions/pick-run.yaml.")],
+    seed: Annotated[Optional[int], typer.Option("--seed", min=0, help="Random seed (default: the mission's seed).")] = None,
+    scheme: Annotated[Optional[str], typer.Option("--scheme", metavar="S",
+                                                  help="Road-centring scheme: auto, limit, pid (or none: heading "
+                                                       "hold only). Overrides the mission's control.scheme.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+    trace: Annotated[Optional[Path], typer.Option("--trace", metavar="F.csv",
+                                                  help="Write the per-step trace: truth, estimate, offset, command, events.")] = None,
+    plot: Annotated[Optional[Path], typer.Option("--plot", metavar="F.svg|png",
+                                                 help="Draw the route on the map and the offset along the route.")] = None,
+) -> None:
+    """Dry-run a mission the way the paper's AGV drives it: calibration on the start node, dead
+    reckoning with lidar fixes, mismatch handling, and the limit or PID road-centring correction.
+    Exit 0 when every goal is reached on the road, 1 otherwise.
+
+    Example: reflectorcli run missions/pick-run.yaml --scheme pid --plot out/pick-run.svg
+    """
+    with handled():
+        from ..errors import UsageError
+        from ..sim import SCHEMES, load_mission, simulate
+
+        if scheme is not None and scheme not in SCHEMES:
+            raise UsageError(f"unknown scheme '{scheme}'", hint=f"use one of {', '.join(SCHEMES)}")
+        check_writable(trace, "trace")
+        if plot is not None:
+            from ..report.plots import check_plot_path
+
+            check_plot_path(plot)
+            check_writable(plot, "plot")
+        mission = load_mission(mission_file)
+        result = simulate(mission, seed=seed, scheme=scheme, record_trace=trace is not None or plot is not None)
+        if trace is not None:
+            from ..report.run_report import write_trace
+
+            write_trace(result, trace)
+        if plot is not None:
+            from ..report.run_report import plot_run
+
+            plot_run(mission, result, plot)
+        if json_out:
+            emit_json(result.summary())
+        else:
+            from ..report.run_report import run_summary
+
+            out.print(run_summary(mission, result))
+            for path, what in ((trace, "trace"), (plot, "drawing")):
+                if path is not None:
+                    out.print(f"wrote {what} {path}")
+        if not result.ok:
+            raise typer.Exit(EXIT_FAIL)

@@ -1,0 +1,407 @@
+"""Mission files: load, check against the map, route, override.
+
+:func:`load_mission` reads a mission file (CONTRACT.md), validates it against
+:class:`~reflectorcli.schema.MissionFile`, loads its map (relative to the mission file) and the
+layout (generated from the map unless the mission names a layout file), and checks what the
+schema cannot: the start node exists, is a calibration node and serves the start case; every goal
+exists and is reachable along roads; the lidar's scan period fits the time step; the simulated
+time is bounded. Every problem is reported with the mission file's line.
+
+The result is a frozen, picklable :class:`Mission` (it travels to process pools and Dask
+workers). :meth:`Mission.with_overrides` changes settings by dotted path, re-validated.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from ..errors import InputError, Issue, did_you_mean, format_path
+from ..layout import Layout, generate_layout, load_layout
+from ..schema import MissionFile, validate
+from ..topology import Topology, load_map
+from ..yamlio import Marked, load_marked
+
+__all__ = ["MAX_STEPS", "Straight", "Leg", "Mission", "load_mission", "override_paths", "plan_legs"]
+
+#: Simulations longer than this many steps are refused (a typo in dt_s or max_time_s would hang).
+MAX_STEPS = 20_000_000
+
+
+@dataclass(frozen=True)
+class Straight:
+    """One straight stretch of a leg: from ``a`` to ``b`` along x (axis 0) or y (axis 1)."""
+
+    a: tuple[float, float]
+    b: tuple[float, float]
+    #: direction of travel, radians (0, pi/2, pi, -pi/2)
+    heading: float
+    #: road width along this stretch (the narrowest road it runs on)
+    width: float
+    #: road ids it runs on, in order
+    roads: tuple[str, ...]
+
+    @property
+    def length(self) -> float:
+        return abs(self.b[0] - self.a[0]) + abs(self.b[1] - self.a[1])
+
+
+@dataclass(frozen=True)
+class Leg:
+    """From one goal (or the start) to the next, as straights joined by turns on the spot."""
+
+    index: int
+    start: str
+    goal: str
+    nodes: tuple[str, ...]
+    straights: tuple[Straight, ...]
+
+    @property
+    def length(self) -> float:
+        return sum(s.length for s in self.straights)
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A checked mission: the file's settings, its map, layout and routed legs."""
+
+    spec: MissionFile
+    path: Path
+    topo: Topology
+    layout: Layout
+    legs: tuple[Leg, ...]
+    #: the mission file's text with line marks, so that overrides report located errors
+    marked: Marked = field(repr=False, compare=False)
+    #: settings changed from the file, by dotted path (what :meth:`with_overrides` applied)
+    overrides: tuple[tuple[str, Any], ...] = ()
+    #: simulator parts built on first use (lidar visibility cells, localizer); not pickled
+    cache: dict[Any, Any] = field(default_factory=dict, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["cache"] = {}
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def seed(self) -> int:
+        return self.spec.seed
+
+    @property
+    def scheme(self) -> str:
+        """The road-centring scheme the mission uses (``auto`` resolved by the grid spacing)."""
+        s = self.spec.control.scheme
+        if s == "auto":
+            return "limit" if self.topo.lattice.spacing >= 1.0 else "pid"
+        return s
+
+    @property
+    def route_length(self) -> float:
+        return sum(leg.length for leg in self.legs)
+
+    def with_overrides(self, overrides: Mapping[str, Any]) -> Mission:
+        """A copy with settings changed by dotted path into the mission file, re-validated.
+
+        ``{"control.pid.kp": 2.0, "vehicle.wheel_radius_mismatch": 0.01}``. An unknown path or an
+        invalid value raises :class:`InputError` located at the mission file's line.
+        """
+        if not overrides:
+            return self
+        data = self.spec.model_dump(mode="python")
+        issues: list[Issue] = []
+        for dotted, value in overrides.items():
+            problem = _set_path(data, str(dotted), value)
+            if problem is not None:
+                issues.append(Issue(self.marked.file, self.marked.line(_split(str(dotted))), str(dotted),
+                                    problem[0], problem[1]))
+        if issues:
+            raise InputError(issues)
+        marked = Marked(self.marked.file, data, self.marked.lines)
+        try:
+            spec = validate(MissionFile, marked)
+        except InputError as exc:
+            raise InputError([_as_override(i) for i in exc.issues]) from None
+        merged = dict(self.overrides)
+        merged.update({str(k): v for k, v in overrides.items()})
+        reload_map = spec.map != self.spec.map or spec.layout != self.spec.layout
+        topo, layout = (None, None) if reload_map else (self.topo, self.layout)
+        mission = _build(spec, self.path, marked, topo, layout)
+        # same map and layout: the visibility cells and the localizer still hold
+        cache = self.cache if not reload_map else {}
+        return replace(mission, overrides=tuple(sorted(merged.items(), key=lambda kv: kv[0])), cache=cache)
+
+
+def _as_override(issue: Issue) -> Issue:
+    return replace(issue, message=f"{issue.message} (after overrides)")
+
+
+def _split(dotted: str) -> tuple[str | int, ...]:
+    parts: list[str | int] = []
+    for p in dotted.split("."):
+        parts.append(int(p) if p.isdigit() else p)
+    return tuple(parts)
+
+
+def _set_path(data: dict[str, Any], dotted: str, value: Any) -> tuple[str, str | None] | None:
+    """Set ``data[a][b]... = value``; a (message, hint) when the path does not exist."""
+    parts = _split(dotted)
+    if not parts or any(p == "" for p in parts):
+        return "not a setting path", "write dotted keys, e.g. control.pid.kp"
+    cur: Any = data
+    for k, part in enumerate(parts):
+        last = k == len(parts) - 1
+        if isinstance(cur, dict):
+            if part not in cur:
+                choices = [".".join(map(str, (*parts[:k], c))) for c in cur]
+                guess = did_you_mean(dotted, choices) or did_you_mean(str(part), list(cur))
+                where = format_path(parts[:k]) if k else "the mission file"
+                hint = f"did you mean '{guess}'?" if guess else f"keys in {where}: {', '.join(map(str, cur))}"
+                return f"unknown setting '{part}'", hint
+        elif isinstance(cur, list):
+            if not isinstance(part, int) or not 0 <= part < len(cur):
+                return f"no item {part} in this list ({len(cur)} items)", None
+        else:
+            return f"'{format_path(parts[:k])}' is a value, not a section", None
+        if last:
+            cur[part] = copy.deepcopy(value)
+        else:
+            nxt = cur[part]
+            if nxt is None:
+                return f"'{format_path(parts[:k + 1])}' is not set in this mission", None
+            cur = nxt
+    return None
+
+
+def override_paths(spec: MissionFile) -> list[str]:
+    """Every dotted path a mission accepts in :meth:`Mission.with_overrides` (leaf settings)."""
+    out: list[str] = []
+
+    def walk(value: Any, prefix: str) -> None:
+        if isinstance(value, dict) and value:
+            for k, v in value.items():
+                walk(v, f"{prefix}.{k}" if prefix else str(k))
+        else:
+            out.append(prefix)
+
+    walk(spec.model_dump(mode="python"), "")
+    return out
+
+
+# ----------------------------------------------------------------------------- loading
+
+
+def load_mission(path: str | os.PathLike[str]) -> Mission:
+    """Read and check the mission at ``path``; :class:`InputError` with located issues on any problem."""
+    marked = load_marked(path, what="mission file", example_key="name")
+    if "roads" in marked.data and "grid" in marked.data and "goals" not in marked.data:
+        raise InputError.single(marked.file, "this is a map file, not a mission file", path="<file>",
+                                hint="a mission names its map with 'map: ../maps/FILE.yaml' and lists goals")
+    spec = validate(MissionFile, marked)
+    return _build(spec, Path(path), marked, None, None)
+
+
+def _resolve(base: Path, ref: str) -> Path:
+    p = Path(ref)
+    return p if p.is_absolute() else base.parent / p
+
+
+def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None, layout: Layout | None) -> Mission:
+    issues: list[Issue] = []
+    if topo is None:
+        map_path = _resolve(path, spec.map)
+        if not map_path.is_file():
+            what = "is a directory" if map_path.is_dir() else "does not exist"
+            raise InputError([marked.issue(("map",), f"map file '{spec.map}' {what} (looked for {map_path})",
+                                           "the map path is relative to the mission file")])
+        topo = load_map(map_path)
+        if spec.layout is not None:
+            lay_path = _resolve(path, spec.layout)
+            if not lay_path.is_file():
+                raise InputError([marked.issue(("layout",), f"layout file '{spec.layout}' does not exist "
+                                               f"(looked for {lay_path})",
+                                               "the layout path is relative to the mission file")])
+            layout = load_layout(lay_path)
+            if layout.map_name != topo.name:
+                issues.append(marked.issue(("layout",), f"layout is for map '{layout.map_name}', "
+                                           f"the mission's map is '{topo.name}'"))
+        else:
+            layout = generate_layout(topo)
+    assert layout is not None
+
+    index = topo.node_index
+    calib = set(layout.calibration_nodes)
+    start = spec.start.node
+    start_ok = True
+    if start not in index:
+        start_ok = False
+        issues.append(marked.issue(("start", "node"), f"unknown node '{start}' in map '{topo.name}'",
+                                   _node_hint(start, topo, layout)))
+    else:
+        sid = topo.node(start).id
+        if sid not in calib:
+            issues.append(marked.issue(
+                ("start", "node"), f"start node '{start}' is not a calibration node: not all four of its "
+                f"reflectors are placed", _calib_hint(topo, layout, start)))
+        else:
+            roles = layout.roles_of(sid)
+            if spec.start.case not in roles:
+                tag = {"charger": "charger", "previous_target": "station"}.get(spec.start.case, "")
+                issues.append(marked.issue(
+                    ("start", "case"), f"node '{start}' cannot serve the start case '{spec.start.case}'"
+                    + (f" (it has no '{tag}' tag)" if tag else ""),
+                    f"it serves: {', '.join(roles) or 'none'}"))
+    for gi, goal in enumerate(spec.goals):
+        if goal not in index:
+            issues.append(marked.issue(("goals", gi), f"unknown node '{goal}' in map '{topo.name}'",
+                                       _node_hint(goal, topo, layout)))
+    lid = topo.lidar
+    if spec.sim.dt_s * lid.rate_hz > 1.0 + 1e-9:
+        issues.append(marked.issue(("sim", "dt_s"), f"time step {spec.sim.dt_s:g} s is longer than the lidar's "
+                                   f"scan period ({1 / lid.rate_hz:g} s at {lid.rate_hz:g} Hz)",
+                                   "use a time step of at most one scan period"))
+    for key in ("interference", "lidar_outages"):
+        for zi, z in enumerate(getattr(spec.disturbance, key)):
+            x0, y0, x1, y1 = z.rect
+            if not (x0 < x1 and y0 < y1):
+                issues.append(marked.issue(("disturbance", key, zi, "rect"), "rect is empty or inverted",
+                                           "write [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax"))
+    for dotted, bounds in spec.batch.randomize.items():
+        loc = ("batch", "randomize", dotted)
+        probe = spec.model_dump(mode="python")
+        problem = _set_path(probe, dotted, bounds[0])
+        if problem is not None:
+            issues.append(marked.issue(loc, f"'{dotted}': {problem[0]}", problem[1]))
+        elif bounds[0] > bounds[1]:
+            issues.append(marked.issue(loc, f"range [{bounds[0]:g}, {bounds[1]:g}] is inverted",
+                                       "write [low, high]"))
+    if issues:
+        raise InputError(issues)
+
+    legs: tuple[Leg, ...] = ()
+    if start_ok:
+        legs, route_issues = plan_legs(topo, start, spec.goals, marked)
+        issues += route_issues
+    if issues:
+        raise InputError(issues)
+    mission = Mission(spec=spec, path=path, topo=topo, layout=layout, legs=legs, marked=marked)
+    steps = _time_limit(mission) / spec.sim.dt_s
+    if steps > MAX_STEPS:
+        loc = ("sim", "max_time_s") if spec.sim.max_time_s is not None else ("sim", "dt_s")
+        raise InputError([marked.issue(loc, f"the simulation would take {steps:,.0f} steps, more than "
+                                       f"{MAX_STEPS:,}", "shorten the mission, raise dt_s or lower max_time_s")])
+    return mission
+
+
+def _time_limit(mission: Mission) -> float:
+    from .runner import time_limit
+
+    return time_limit(mission)
+
+
+def _node_hint(name: str, topo: Topology, layout: Layout) -> str:
+    named = [n.id for n in topo.nodes if n.id != n.lattice_id]
+    guess = did_you_mean(name, named) or did_you_mean(name, list(topo.node_index))
+    if guess:
+        return f"did you mean '{guess}'?"
+    if named:
+        return f"named nodes: {', '.join(named[:12])}{' …' if len(named) > 12 else ''}; unnamed nodes are n_<x>_<y>"
+    return "unnamed nodes are called n_<x>_<y>, e.g. n_2_0"
+
+
+def _calib_hint(topo: Topology, layout: Layout, start: str) -> str:
+    node = topo.node(start)
+    if not layout.calibration_nodes:
+        return "the map has no calibration node; check omitted reflectors and obstacles"
+    import numpy as np
+
+    ids = list(layout.calibration_nodes)
+    xy = np.array([(topo.node(n).x, topo.node(n).y) for n in ids])
+    d = np.hypot(xy[:, 0] - node.x, xy[:, 1] - node.y)
+    near = [ids[k] for k in np.argsort(d, kind="stable")[:3]]
+    missing = [f"({d.x:g}, {d.y:g}) {d.reason}" for d in layout.dropped if d.node == node.id]
+    text = f"nearest calibration nodes: {', '.join(near)}"
+    if missing:
+        text = f"missing corner reflector(s): {'; '.join(missing[:4])}; " + text
+    return text
+
+
+def plan_legs(topo: Topology, start: str, goals: Sequence[str], marked: Marked | None = None,
+              ) -> tuple[tuple[Leg, ...], list[Issue]]:
+    """Shortest road routes from ``start`` through ``goals``, cut into straights at corners."""
+    issues: list[Issue] = []
+    legs: list[Leg] = []
+    cur = topo.node(start).id
+    for gi, goal in enumerate(goals):
+        if goal not in topo.node_index:
+            continue
+        gid = topo.node(goal).id
+        try:
+            nodes = topo.route(cur, gid)
+        except ValueError:
+            msg = f"goal '{goal}' cannot be reached from '{cur}' along the roads"
+            hint = "the road graph has separate parts; connect them with a road"
+            if marked is not None:
+                issues.append(marked.issue(("goals", gi), msg, hint))
+            else:
+                issues.append(Issue("<mission>", 1, format_path(("goals", gi)), msg, hint))
+            continue
+        legs.append(Leg(len(legs), cur, gid, tuple(nodes), _straights(topo, nodes)))
+        cur = gid
+    return tuple(legs), issues
+
+
+def _straights(topo: Topology, nodes: Sequence[str]) -> tuple[Straight, ...]:
+    if len(nodes) < 2:
+        return ()
+    pts = [(topo.node(n).x, topo.node(n).y) for n in nodes]
+    widths = _edge_widths(topo)
+    out: list[Straight] = []
+    k0 = 0
+    for k in range(1, len(pts)):
+        end = k == len(pts) - 1
+        turn = not end and _dir(pts[k - 1], pts[k]) != _dir(pts[k], pts[k + 1])
+        if end or turn:
+            a, b = pts[k0], pts[k]
+            dx, dy = _dir(a, b)
+            seg_nodes = nodes[k0:k + 1]
+            w = min(widths.get(frozenset((u, v)), (topo.road_width, ""))[0] for u, v in zip(seg_nodes, seg_nodes[1:]))
+            roads: list[str] = []
+            for u, v in zip(seg_nodes, seg_nodes[1:]):
+                r = widths.get(frozenset((u, v)), (0.0, ""))[1]
+                if r and (not roads or roads[-1] != r):
+                    roads.append(r)
+            out.append(Straight(a, b, math.atan2(dy, dx), w, tuple(roads)))
+            k0 = k
+    return tuple(out)
+
+
+def _dir(p: tuple[float, float], q: tuple[float, float]) -> tuple[int, int]:
+    dx, dy = q[0] - p[0], q[1] - p[1]
+    return (int(math.copysign(1, dx)) if abs(dx) > 1e-9 else 0, int(math.copysign(1, dy)) if abs(dy) > 1e-9 else 0)
+
+
+def _edge_widths(topo: Topology) -> dict[frozenset[str], tuple[float, str]]:
+    """(width, road) of each lattice edge, by the pair of node ids (named where named)."""
+    cache = topo.__dict__.get("_sim_edge_widths")
+    if cache is not None:
+        return cache  # type: ignore[no-any-return]
+    out: dict[frozenset[str], tuple[float, str]] = {}
+    for seg in topo.segments:
+        ids = [topo.node(n).id for n in seg.nodes]
+        for u, v in zip(ids, ids[1:]):
+            key = frozenset((u, v))
+            if key not in out or seg.width < out[key][0]:
+                out[key] = (seg.width, seg.road)
+    topo.__dict__["_sim_edge_widths"] = out
+    return out

@@ -1,0 +1,280 @@
+"""What a run returns: tracking and localization figures per leg and for the mission, the trace.
+
+:class:`RunResult` is a frozen result object (the python-control habit: simulation returns data,
+reports read it). :meth:`RunResult.summary` is the ``run --json`` object of CONTRACT.md, with
+extra fields (seed, per-leg figures, calibration, counts).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .estimator import Calibration
+    from .mission import Leg, Mission
+
+__all__ = ["Tracking", "LegResult", "RunResult", "Trace", "tracking_figures", "leg_figures"]
+
+
+def _r(v: float, nd: int = 6) -> float | None:
+    if v is None or not math.isfinite(v):
+        return None
+    return round(float(v), nd) + 0.0
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """Cross-track figures over the driving steps (metres, degrees)."""
+
+    cross_track_rms_m: float
+    cross_track_max_m: float
+    cross_track_p95_m: float
+    straight_mean_m: float
+    straight_rms_m: float
+    heading_rms_deg: float
+    samples: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "cross_track_rms_m": _r(self.cross_track_rms_m),
+            "cross_track_max_m": _r(self.cross_track_max_m),
+            "cross_track_p95_m": _r(self.cross_track_p95_m),
+            "straight_mean_m": _r(self.straight_mean_m),
+            "straight_rms_m": _r(self.straight_rms_m),
+            "heading_rms_deg": _r(self.heading_rms_deg),
+        }
+
+
+def tracking_figures(off: NDArray[np.float64], head: NDArray[np.float64], straight: NDArray[np.bool_]) -> Tracking:
+    """RMS, max and 95th percentile of ``|offset|``; mean and RMS of the offset on straights
+    (away from the first and last metre of each straight); RMS heading error."""
+    if len(off) == 0:
+        return Tracking(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0)
+    a = np.abs(off)
+    st = off[straight] if straight.any() else off
+    return Tracking(
+        float(np.sqrt(np.mean(off * off))), float(a.max()), float(np.percentile(a, 95)),
+        float(st.mean()), float(np.sqrt(np.mean(st * st))),
+        math.degrees(float(np.sqrt(np.mean(head * head)))), int(len(off)),
+    )
+
+
+def leg_figures(off: NDArray[np.float64], head: NDArray[np.float64], straight: NDArray[np.bool_],
+                leg: NDArray[np.int64], index: int) -> tuple[Tracking]:
+    m = leg == index if len(leg) else np.zeros(0, bool)
+    return (tracking_figures(off[m], head[m], straight[m]),)
+
+
+@dataclass(frozen=True)
+class LegResult:
+    """One leg: from the start (or the previous goal) to the next goal."""
+
+    index: int
+    start: str
+    goal: str
+    route_m: float
+    turns: int
+    reached: bool
+    on_road: bool
+    time_s: float
+    distance_m: float
+    final_position_error_m: float
+    tracking: Tracking
+    scans: int
+    fixes: int
+    no_fix: int
+    fix_rms_m: float
+    false_returns: int
+    false_rejected: int
+    false_used: int
+    kalman_rejected: int
+    mismatch_events: int
+    slowdowns: int
+    recalibrations: int
+
+    @classmethod
+    def from_counts(cls, leg: Leg, c: dict[str, Any], tracking: Tracking) -> LegResult:
+        return cls(
+            index=leg.index, start=leg.start, goal=leg.goal, route_m=leg.length,
+            turns=max(len(leg.straights) - 1, 0), reached=bool(c["reached"]), on_road=bool(c["on_road"]),
+            time_s=float(c["time"]), distance_m=float(c["distance"]),
+            final_position_error_m=float(c["final_error"]), tracking=tracking, scans=c["scans"],
+            fixes=c["fixes"], no_fix=c["no_fix"],
+            fix_rms_m=math.sqrt(c["fix_err2"] / c["fixes"]) if c["fixes"] else math.nan,
+            false_returns=c["false_returns"], false_rejected=c["false_rejected"], false_used=c["false_used"],
+            kalman_rejected=c["kalman_rejected"], mismatch_events=c["mismatch_events"],
+            slowdowns=c["slowdowns"], recalibrations=c["recalibrations"],
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "leg": self.index, "from": self.start, "to": self.goal, "route_m": _r(self.route_m, 3),
+            "turns": self.turns, "reached_goal": self.reached, "on_road": self.on_road,
+            "time_s": _r(self.time_s, 3), "distance_m": _r(self.distance_m, 4),
+            "final_position_error_m": _r(self.final_position_error_m),
+            "tracking": self.tracking.as_dict(),
+            "localization": {
+                "scans": self.scans, "fixes": self.fixes, "no_fix": self.no_fix,
+                "fix_rms_m": _r(self.fix_rms_m), "false_returns": self.false_returns,
+                "false_rejected": self.false_rejected, "false_used": self.false_used,
+                "kalman_rejected": self.kalman_rejected, "mismatch_events": self.mismatch_events,
+                "slowdowns": self.slowdowns, "recalibrations": self.recalibrations,
+            },
+        }
+
+
+@dataclass(frozen=True)
+class Trace:
+    """Per-step record of a run (truth, estimate, offset, command, events), column arrays."""
+
+    COLUMNS: ClassVar[tuple[str, ...]] = (
+        "t_s", "x_m", "y_m", "heading_rad", "est_x_m", "est_y_m", "est_heading_rad", "offset_m",
+        "est_offset_m", "v_cmd_mps", "w_cmd_rad_s", "correction_rad", "phase", "leg", "events",
+    )
+    columns: dict[str, np.ndarray]
+
+    @classmethod
+    def from_lists(cls, lists: dict[str, list[Any]]) -> Trace:
+        cols: dict[str, np.ndarray] = {}
+        for k in cls.COLUMNS:
+            if k in ("phase", "events"):
+                cols[k] = np.array(lists[k], dtype=object)
+            elif k == "leg":
+                cols[k] = np.array(lists[k], dtype=np.int64)
+            else:
+                cols[k] = np.array(lists[k], dtype=float)
+        return cls(cols)
+
+    def __len__(self) -> int:
+        return len(self.columns["t_s"])
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.columns[key]
+
+    def to_csv(self) -> str:
+        """CSV text, one row per step; numbers with fixed precision (byte-stable)."""
+        lines = [",".join(self.COLUMNS)]
+        c = self.columns
+        fmt = {k: ("{:.4f}" if k == "t_s" else "{:.6f}") for k in self.COLUMNS}
+        for i in range(len(self)):
+            row = []
+            for k in self.COLUMNS:
+                v = c[k][i]
+                if k in ("phase", "events"):
+                    row.append(str(v))
+                elif k == "leg":
+                    row.append(str(int(v)))
+                else:
+                    fv = float(v)
+                    row.append("" if not math.isfinite(fv) else fmt[k].format(fv + 0.0))
+            lines.append(",".join(row))
+        return "\n".join(lines) + "\n"
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """One simulated mission."""
+
+    mission: str
+    seed: int
+    scheme: str
+    ok: bool
+    reached_goal: bool
+    on_road: bool
+    timed_out: bool
+    sim_time_s: float
+    wall_time_s: float
+    distance_m: float
+    steps: int
+    final_position_error_m: float
+    tracking: Tracking
+    position_rms_m: float
+    fixes: int
+    scans: int
+    no_fix: int
+    fix_rms_m: float
+    false_returns: int
+    false_rejected: int
+    false_used: int
+    kalman_rejected: int
+    mismatch_events: int
+    slowdowns: int
+    recalibrations: int
+    limit_corrections: int
+    pid_saturated: int
+    calibration: Calibration
+    legs: tuple[LegResult, ...]
+    overrides: tuple[tuple[str, Any], ...]
+    trace: Trace | None = None
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
+
+    @classmethod
+    def build(cls, *, mission: Mission, seed: int, scheme: str, reached: bool, on_road: bool, timed_out: bool,
+              sim_time_s: float, distance_m: float, final_error: float, steps: int, calibration: Calibration,
+              offsets: NDArray[np.float64], headings: NDArray[np.float64], straight: NDArray[np.bool_],
+              est_err2: NDArray[np.float64], legs: tuple[LegResult, ...], counts: list[dict[str, Any]],
+              trace: Trace | None, limit_corrections: int, pid_saturated: int, wall_time_s: float) -> RunResult:
+        def total(k: str) -> int:
+            return int(sum(c[k] for c in counts))
+
+        fixes = total("fixes")
+        fix_err2 = sum(c["fix_err2"] for c in counts)
+        return cls(
+            mission=mission.name, seed=seed, scheme=scheme, ok=bool(reached and on_road), reached_goal=bool(reached),
+            on_road=bool(on_road), timed_out=timed_out, sim_time_s=sim_time_s, wall_time_s=wall_time_s,
+            distance_m=distance_m, steps=steps, final_position_error_m=final_error,
+            tracking=tracking_figures(offsets, headings, straight),
+            position_rms_m=float(np.sqrt(est_err2.mean())) if len(est_err2) else 0.0,
+            fixes=fixes, scans=total("scans"), no_fix=total("no_fix"),
+            fix_rms_m=math.sqrt(fix_err2 / fixes) if fixes else math.nan,
+            false_returns=total("false_returns"), false_rejected=total("false_rejected"),
+            false_used=total("false_used"), kalman_rejected=total("kalman_rejected"),
+            mismatch_events=total("mismatch_events"), slowdowns=total("slowdowns"),
+            recalibrations=total("recalibrations"), limit_corrections=limit_corrections,
+            pid_saturated=pid_saturated, calibration=calibration, legs=legs, overrides=mission.overrides,
+            trace=trace,
+        )
+
+    def summary(self) -> dict[str, Any]:
+        """The ``run --json`` object of CONTRACT.md, plus ``seed``, ``legs`` and other extras."""
+        return {
+            "mission": self.mission,
+            "reached_goal": self.reached_goal,
+            "on_road": self.on_road,
+            "scheme": self.scheme,
+            "sim_time_s": _r(self.sim_time_s, 4),
+            "wall_time_s": _r(self.wall_time_s, 4),
+            "distance_m": _r(self.distance_m, 4),
+            "tracking": self.tracking.as_dict(),
+            "localization": {
+                "fixes": self.fixes,
+                "position_rms_m": _r(self.position_rms_m),
+                "false_rejected": self.false_rejected,
+                "mismatch_events": self.mismatch_events,
+                "recalibrations": self.recalibrations,
+                "slowdowns": self.slowdowns,
+                "scans": self.scans,
+                "no_fix": self.no_fix,
+                "fix_rms_m": _r(self.fix_rms_m),
+                "false_returns": self.false_returns,
+                "false_used": self.false_used,
+                "kalman_rejected": self.kalman_rejected,
+            },
+            "final_position_error_m": _r(self.final_position_error_m),
+            "ok": self.ok,
+            "seed": self.seed,
+            "timed_out": self.timed_out,
+            "steps": self.steps,
+            "calibration": {"ok": self.calibration.ok, "fixes": self.calibration.fixes,
+                            "scans": self.calibration.scans, "reason": self.calibration.reason},
+            "overrides": {k: v for k, v in self.overrides},
+            "legs": [leg.as_dict() for leg in self.legs],
+        }

@@ -1,0 +1,363 @@
+"""What the AGV's sensors report: lidar detections of reflectors, false returns, outages.
+
+Only readings leave this module; the truth (which reflector, which return is false) stays with
+the simulator for scoring.
+
+The lidar sees a reflector when it is within ``min_range``..``max_range``, wide enough to be hit
+fully by a beam (``diameter >= range * resolution``, the full-hit rule) and not hidden by an
+obstacle. Line of sight is the hot path (one call per scan), so it is prepared per 1 m cell of
+the lidar's position, lazily and cached: the reflectors within reach of the cell, minus those
+that one obstacle hides from the whole cell (from all four corners of a convex cell behind a
+convex piece, the whole cell is in its shadow), and, for the rest, the obstacle pieces whose
+bounding box touches the box around the cell and the reflector — the only ones that can cut the
+ray. Per scan that leaves a short vectorised Cyrus-Beck test of the ray against those pieces.
+Obstacles are split into convex pieces (rectangles as they are, other polygons triangulated).
+
+Noise comes from pre-drawn blocks of a :class:`numpy.random.Generator` (:class:`Pool`), so the
+per-scan cost is a slice, and each kind of noise has its own stream (changing the miss
+probability does not change the range noise).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import shapely
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+__all__ = ["Pool", "convex_pieces", "segments_blocked", "Zone", "Lidar", "Scan"]
+
+_EPS_T = 1e-9
+
+
+class Pool:
+    """Pre-drawn random numbers from a Generator, handed out in slices (deterministic per seed)."""
+
+    def __init__(self, rng: np.random.Generator, kind: str = "normal", block: int = 16384) -> None:
+        self._rng = rng
+        self._kind = kind
+        self._block = block
+        self._buf = self._draw(block)
+        self._i = 0
+
+    def _draw(self, n: int) -> NDArray[np.float64]:
+        if self._kind == "normal":
+            return self._rng.standard_normal(n)
+        return self._rng.random(n)
+
+    def take(self, n: int) -> NDArray[np.float64]:
+        """The next ``n`` numbers."""
+        if self._i + n > len(self._buf):
+            rest = self._buf[self._i:]
+            self._buf = np.concatenate([rest, self._draw(max(self._block, n))])
+            self._i = 0
+        out = self._buf[self._i:self._i + n]
+        self._i += n
+        return out
+
+    def floats(self, n: int) -> list[float]:
+        """The next ``n`` numbers as Python floats (fast to index in scalar loops)."""
+        return self.take(n).tolist()  # type: ignore[no-any-return]
+
+
+def convex_pieces(polygons: Sequence[shapely.Polygon]) -> NDArray[np.float64]:
+    """Obstacles as convex pieces of up to four half-planes ``n . p <= c``: array (K, 4, 3).
+
+    Axis-parallel rectangles stay whole; other polygons are triangulated (constrained Delaunay
+    where shapely has it, otherwise by ear clipping of the exterior through shapely).
+    """
+    rows: list[list[tuple[float, float, float]]] = []
+    for poly in polygons:
+        if poly.is_empty:
+            continue
+        x0, y0, x1, y1 = poly.bounds
+        if abs(poly.area - (x1 - x0) * (y1 - y0)) <= 1e-9 * max(1.0, poly.area):
+            rows.append([(-1.0, 0.0, -x0), (1.0, 0.0, x1), (0.0, -1.0, -y0), (0.0, 1.0, y1)])
+            continue
+        tris = _triangles(poly)
+        for tri in tris:
+            c = np.asarray(tri.exterior.coords)[:3]
+            if _cross(c[1] - c[0], c[2] - c[0]) < 0:  # make counter-clockwise
+                c = c[::-1]
+            planes = []
+            for i in range(3):
+                p, q = c[i], c[(i + 1) % 3]
+                n = np.array([q[1] - p[1], -(q[0] - p[0])])  # outward normal of a CCW edge
+                planes.append((float(n[0]), float(n[1]), float(n @ p)))
+            planes.append((0.0, 0.0, 1.0))  # padding: always satisfied
+            rows.append(planes)
+    return np.array(rows, dtype=float).reshape(-1, 4, 3)
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:
+    return float(a[0] * b[1] - a[1] * b[0])
+
+
+def _triangles(poly: shapely.Polygon) -> list[shapely.Polygon]:
+    fn = getattr(shapely, "constrained_delaunay_triangles", None)
+    if fn is not None:
+        return list(shapely.get_parts(fn(poly)))
+    tris = shapely.get_parts(shapely.delaunay_triangles(poly))
+    return [t for t in tris if poly.contains(t.representative_point())]
+
+
+def segments_blocked(px: NDArray[np.float64], py: NDArray[np.float64], qx: NDArray[np.float64],
+                     qy: NDArray[np.float64], planes: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Whether each segment p -> q passes through the interior of its convex piece.
+
+    ``planes`` is (P, 4, 3): the piece of each segment. Touching an edge or ending on the
+    boundary (a reflector on a shelf's face) does not block. Cyrus-Beck clipping, vectorised.
+
+    >>> sq = convex_pieces([shapely.box(1, -1, 2, 1)])
+    >>> z = np.zeros(2)
+    >>> segments_blocked(z, z, np.array([3.0, 3.0]), np.array([0.0, 2.0]), np.repeat(sq, 2, axis=0))
+    array([ True, False])
+    """
+    nx, ny, c = planes[..., 0], planes[..., 1], planes[..., 2]
+    dx = (qx - px)[:, None]
+    dy = (qy - py)[:, None]
+    denom = nx * dx + ny * dy
+    num = c - (nx * px[:, None] + ny * py[:, None])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = num / denom
+    parallel = np.abs(denom) < 1e-15
+    outside = (parallel & (num <= 1e-12)).any(axis=1)
+    enter = np.where(denom < -1e-15, t, -np.inf).max(axis=1)
+    leave = np.where(denom > 1e-15, t, np.inf).min(axis=1)
+    t0 = np.maximum(enter, 0.0)
+    t1 = np.minimum(leave, 1.0)
+    return (~outside) & (t1 - t0 > _EPS_T) & (enter < 1.0 - _EPS_T) & (leave > _EPS_T)
+
+
+@dataclass(frozen=True)
+class Zone:
+    """An axis-parallel rectangle: interference (false returns per scan) or a lidar outage."""
+
+    id: str
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    rate: float = 0.0
+
+    def contains(self, x: float, y: float) -> bool:
+        return self.x0 <= x <= self.x1 and self.y0 <= y <= self.y1
+
+    def distance(self, x: float, y: float) -> float:
+        dx = max(self.x0 - x, 0.0, x - self.x1)
+        dy = max(self.y0 - y, 0.0, y - self.y1)
+        return math.hypot(dx, dy)
+
+
+@dataclass(frozen=True)
+class Scan:
+    """One lidar scan as the AGV's software receives it, plus the truth kept for scoring."""
+
+    ranges: NDArray[np.float64]
+    bearings: NDArray[np.float64]
+    #: truth: reflector index of each detection, -1 for a false return
+    truth: NDArray[np.int64]
+    #: truth: reflectors that were visible (before misses)
+    visible: int
+
+
+class _Cell:
+    __slots__ = ("cand", "cx", "cy", "pair_c", "pair_planes")
+
+    def __init__(self, cand: NDArray[np.int64], cx: NDArray[np.float64], cy: NDArray[np.float64],
+                 pair_c: NDArray[np.int64], pair_planes: NDArray[np.float64]) -> None:
+        self.cand = cand
+        self.cx = cx
+        self.cy = cy
+        self.pair_c = pair_c
+        self.pair_planes = pair_planes
+
+
+class Lidar:
+    """The lidar's view of a layout: visible reflectors, readings with noise, false returns.
+
+    Parameters
+    ----------
+    reflectors_xy : (N, 2) reflector centres.
+    diameter : reflector diameter (metres), for the full-hit rule.
+    obstacles : polygons that block the laser.
+    max_range, min_range, resolution, range_noise, bearing_noise : the lidar, SI units.
+    interference : zones with ``rate`` false returns per scan (already scaled for sunlight).
+    outages : zones where the lidar sees no reflector while it is inside.
+    cell : size of the visibility cache cells (metres).
+    cells : a dict to keep the visibility cache in (shared between lidars over the same layout,
+        obstacles and range); keyed by the settings it depends on.
+    """
+
+    def __init__(self, reflectors_xy: NDArray[np.float64], *, diameter: float, obstacles: Sequence[shapely.Polygon],
+                 max_range: float, min_range: float, resolution: float, range_noise: float, bearing_noise: float,
+                 miss_prob: float = 0.0, interference: Sequence[Zone] = (), outages: Sequence[Zone] = (),
+                 cell: float = 1.0, cells: dict[Any, Any] | None = None) -> None:
+        self.xy = np.ascontiguousarray(reflectors_xy, dtype=float).reshape(-1, 2)
+        self.max_range = float(max_range)
+        self.min_range = float(min_range)
+        # the full-hit rule caps the useful range: diameter >= range * resolution
+        self.reach = min(self.max_range, diameter / resolution if resolution > 0 else math.inf)
+        self.range_noise = float(range_noise)
+        self.bearing_noise = float(bearing_noise)
+        self.miss_prob = float(miss_prob)
+        self.interference = tuple(z for z in interference if z.rate > 0)
+        self.outages = tuple(outages)
+        self.cell = float(cell)
+        self.planes = convex_pieces(list(obstacles))
+        lo = np.full((len(self.planes), 2), np.inf)
+        hi = np.full((len(self.planes), 2), -np.inf)
+        for k, poly in enumerate(_piece_bounds(obstacles)):
+            lo[k], hi[k] = poly[:2], poly[2:]
+        self.piece_lo, self.piece_hi = lo, hi
+        self._tree = cKDTree(self.xy) if len(self.xy) else None
+        shared = cells if cells is not None else {}
+        key = (self.reach, self.min_range, self.cell, len(self.xy), len(self.planes))
+        self._cells: dict[tuple[int, int], _Cell] = shared.setdefault(key, {})
+
+    # ------------------------------------------------------------------ visibility
+    def _cell(self, i: int, j: int) -> _Cell:
+        c = self.cell
+        x0, y0 = i * c, j * c
+        cx, cy = x0 + c / 2, y0 + c / 2
+        empty_i = np.zeros(0, dtype=np.int64)
+        if self._tree is None:
+            return _Cell(empty_i, np.zeros(0), np.zeros(0), empty_i, np.zeros((0, 4, 3)))
+        cand = np.asarray(self._tree.query_ball_point((cx, cy), self.reach + c * math.sqrt(0.5) + 1e-6),
+                          dtype=np.int64)
+        cand.sort()
+        pts = self.xy[cand]
+        if len(cand) and len(self.planes):
+            # pieces whose box meets the box around the cell and the reflector
+            bx0 = np.minimum(pts[:, 0], x0)[:, None]
+            bx1 = np.maximum(pts[:, 0], x0 + c)[:, None]
+            by0 = np.minimum(pts[:, 1], y0)[:, None]
+            by1 = np.maximum(pts[:, 1], y0 + c)[:, None]
+            touch = ((self.piece_lo[None, :, 0] < bx1) & (self.piece_hi[None, :, 0] > bx0)
+                     & (self.piece_lo[None, :, 1] < by1) & (self.piece_hi[None, :, 1] > by0))
+            pc, pk = np.nonzero(touch)
+            # hidden from all four corners by one convex piece -> hidden from the whole cell
+            corners = ((x0, y0), (x0 + c, y0), (x0, y0 + c), (x0 + c, y0 + c))
+            hidden_all = np.ones(len(pc), dtype=bool)
+            qx, qy = pts[pc, 0], pts[pc, 1]
+            planes = self.planes[pk]
+            for ax, ay in corners:
+                hidden_all &= segments_blocked(np.full(len(pc), ax), np.full(len(pc), ay), qx, qy, planes)
+            hidden = np.zeros(len(cand), dtype=bool)
+            hidden[pc[hidden_all]] = True
+            keep = ~hidden
+            new_pos = np.cumsum(keep) - 1
+            sel = keep[pc]
+            pair_c = new_pos[pc[sel]]
+            pair_planes = np.ascontiguousarray(self.planes[pk[sel]])
+            cand = cand[keep]
+            pts = pts[keep]
+        else:
+            pair_c, pair_planes = empty_i, np.zeros((0, 4, 3))
+        return _Cell(cand, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), pair_c, pair_planes)
+
+    def visible(self, x: float, y: float) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+        """Reflectors visible from the lidar at ``(x, y)``: indices, dx, dy (map frame)."""
+        key = (math.floor(x / self.cell), math.floor(y / self.cell))
+        cell = self._cells.get(key)
+        if cell is None:
+            cell = self._cells[key] = self._cell(*key)
+        dx = cell.cx - x
+        dy = cell.cy - y
+        r2 = dx * dx + dy * dy
+        ok = (r2 <= self.reach * self.reach) & (r2 >= self.min_range * self.min_range)
+        if len(cell.pair_c):
+            pc = cell.pair_c
+            live = ok[pc]
+            if live.any():
+                pc = pc[live]
+                n = len(pc)
+                blocked = segments_blocked(np.full(n, x), np.full(n, y), cell.cx[pc], cell.cy[pc],
+                                           cell.pair_planes[live])
+                ok[pc[blocked]] = False
+        return cell.cand[ok], dx[ok], dy[ok]
+
+    # ------------------------------------------------------------------ readings
+    def scan(self, x: float, y: float, heading: float, noise: Pool, uniform: Pool) -> Scan:
+        """One scan from the lidar pose ``(x, y, heading)``: noisy ranges and bearings, false returns."""
+        for z in self.outages:
+            if z.contains(x, y):
+                idx = np.zeros(0, dtype=np.int64)
+                dx = dy = np.zeros(0)
+                break
+        else:
+            idx, dx, dy = self.visible(x, y)
+        n_vis = len(idx)
+        if self.miss_prob > 0 and n_vis:
+            seen = uniform.take(n_vis) >= self.miss_prob
+            idx, dx, dy = idx[seen], dx[seen], dy[seen]
+        r = np.sqrt(dx * dx + dy * dy)
+        b = np.arctan2(dy, dx) - heading
+        truth = idx
+        if self.interference:
+            fx, fy = self._false_returns(x, y, uniform)
+            if len(fx):
+                fdx, fdy = fx - x, fy - y
+                fr = np.sqrt(fdx * fdx + fdy * fdy)
+                keep = (fr >= self.min_range) & (fr <= self.max_range)
+                if keep.any():
+                    r = np.concatenate([r, fr[keep]])
+                    b = np.concatenate([b, np.arctan2(fdy[keep], fdx[keep]) - heading])
+                    truth = np.concatenate([truth, np.full(int(keep.sum()), -1, dtype=np.int64)])
+        m = len(r)
+        if m:
+            e = noise.take(2 * m)
+            r = r + self.range_noise * e[:m]
+            b = b + self.bearing_noise * e[m:]
+            b = (b + math.pi) % (2 * math.pi) - math.pi
+            order = np.argsort(b, kind="stable")  # a scan reports returns in beam order
+            r, b, truth = r[order], b[order], truth[order]
+        return Scan(r, b, truth, n_vis)
+
+    def _false_returns(self, x: float, y: float, uniform: Pool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        xs: list[NDArray[np.float64]] = []
+        ys: list[NDArray[np.float64]] = []
+        for z in self.interference:
+            if z.distance(x, y) > self.max_range:
+                continue
+            k = _poisson(z.rate, uniform)
+            if k:
+                u = uniform.take(2 * k)
+                xs.append(z.x0 + (z.x1 - z.x0) * u[:k])
+                ys.append(z.y0 + (z.y1 - z.y0) * u[k:])
+        if not xs:
+            return np.zeros(0), np.zeros(0)
+        return np.concatenate(xs), np.concatenate(ys)
+
+
+def _poisson(lam: float, uniform: Pool) -> int:
+    """A Poisson count by inversion from one uniform number (small rates, as per scan)."""
+    u = float(uniform.take(1)[0])
+    k = 0
+    p = math.exp(-lam)
+    cdf = p
+    while u > cdf and k < 1000:
+        k += 1
+        p *= lam / k
+        cdf += p
+    return k
+
+
+def _piece_bounds(obstacles: Sequence[shapely.Polygon]) -> list[tuple[float, float, float, float]]:
+    """Bounds of each convex piece, in the order :func:`convex_pieces` makes them."""
+    out: list[tuple[float, float, float, float]] = []
+    for poly in obstacles:
+        if poly.is_empty:
+            continue
+        x0, y0, x1, y1 = poly.bounds
+        if abs(poly.area - (x1 - x0) * (y1 - y0)) <= 1e-9 * max(1.0, poly.area):
+            out.append((x0, y0, x1, y1))
+            continue
+        for tri in _triangles(poly):
+            out.append(tri.bounds)
+    return out
