@@ -142,33 +142,33 @@ class TrackingLocalizer:
     """Per-scan fixes while tracking, falling back to the full :class:`Localizer` on any doubt.
 
     While the AGV tracks its position the dead-reckoned prior is good to millimetres, so each
-    detection's reflector is simply the nearest one to where the prior puts it, within a tight
-    gate. On the nearest ``k`` detections this gives a closed-form weighted rigid fit (2-D
-    Procrustes) with its information matrix: one vectorised pass, a few dozen microseconds, where
-    the full localizer's coarse-to-fine association with a rigid-distance vote costs about a
-    millisecond. Whenever the simple answer could be wrong — fewer than three matches, two
-    detections on one reflector, a residual beyond ``residual_sigma`` (a false return near a
-    reflector), or no match at all after a gap — the scan goes to the full localizer, which
-    refuses rather than guesses. Counts of both paths are kept (:attr:`fast`, :attr:`full`).
+    detection's reflector is simply the one where the prior puts it, within a tight gate: a
+    lookup in a grid of cells (``2 x gate`` wide) that lists, for each cell, the reflectors whose
+    gate disc overlaps it. On the nearest ``k`` detections this gives a closed-form weighted rigid
+    fit (2-D Procrustes) with its information matrix: a few dozen array operations, where the full
+    localizer's coarse-to-fine association with a rigid-distance vote costs about a millisecond.
+    Whenever the simple answer could be wrong — fewer than three matches, two detections on one
+    reflector, a residual beyond ``residual_sigma`` (a false return near a reflector), no match
+    after a gap — the scan goes to the full localizer, which refuses rather than guesses. Counts
+    of both paths are kept (:attr:`fast`, :attr:`full_calls`).
     """
 
-    def __init__(self, full: Localizer, *, k: int = 16, gate_m: float | None = None,
+    def __init__(self, full: Localizer, *, k: int = 12, gate_m: float | None = None,
                  residual_sigma: float = 4.0) -> None:
         self.full = full
         self.k = int(k)
-        self.gate = float(gate_m) if gate_m is not None else min(0.15, 0.2 * full.spacing)
+        self.gate = float(gate_m) if gate_m is not None else min(0.1, 0.2 * full.spacing)
         self.res2 = residual_sigma**2
         self.sr2 = full.range_std**2
         self.sb2 = full.bearing_std**2
-        self.max_range = full.max_range
         self.xy = full.xy
-        self.tree = full.tree
         self.fast = 0
         self.full_calls = 0
+        self._grid = _GateGrid(self.xy, self.gate)
 
     def locate(self, prior: tuple[float, float, float], ranges: np.ndarray, bearings: np.ndarray) -> Fix:
         """Same contract as :meth:`Localizer.locate` (lidar pose prior, ranges, bearings)."""
-        fix = self._fast(prior, ranges, bearings)
+        fix = self._fast(prior, ranges, bearings) if self._grid.ok else None
         if fix is None:
             self.full_calls += 1
             return self.full.locate(prior, ranges, bearings)
@@ -177,7 +177,7 @@ class TrackingLocalizer:
 
     def _fast(self, prior: tuple[float, float, float], r: np.ndarray, b: np.ndarray) -> Fix | None:
         n = len(r)
-        if n < 3 or self.tree is None:
+        if n < 3:
             return None
         if n > self.k:
             sel = np.argpartition(r, self.k - 1)[: self.k]
@@ -186,53 +186,45 @@ class TrackingLocalizer:
             sel = None
             rs, bs = r, b
         x0, y0, h0 = prior
+        # detections in the lidar frame and, through the prior, in the map
         px = rs * np.cos(bs)
         py = rs * np.sin(bs)
         ch, sh = math.cos(h0), math.sin(h0)
-        mxy = np.empty((len(rs), 2))
-        mxy[:, 0] = x0 + ch * px - sh * py
-        mxy[:, 1] = y0 + sh * px + ch * py
-        d, idx = self.tree.query(mxy, distance_upper_bound=self.gate)
-        m = d < self.gate
-        nm = int(m.sum())
+        mx = (x0 + ch * px) - sh * py
+        my = (y0 + sh * px) + ch * py
+        idx = self._grid.match(mx, my)
+        m = idx >= 0
+        nm = int(np.count_nonzero(m))
         if nm < 3:
             return None
         if nm < len(m):
             px, py, rs, idx = px[m], py[m], rs[m], idx[m]
-        srt = np.sort(idx)
-        if (srt[1:] == srt[:-1]).any():
+        if len(np.unique(idx)) < nm:
             return None  # two detections on one reflector: let the full localizer sort it out
         q = self.xy[idx]
-        qx, qy = q[:, 0], q[:, 1]
-        w = 1.0 / (self.sr2 + rs * rs * self.sb2)
-        W = float(w.sum())
-        wpx, wpy = w * px, w * py
-        pcx, pcy = float(wpx.sum()) / W, float(wpy.sum()) / W
-        qcx, qcy = float(w @ qx) / W, float(w @ qy) / W
-        # cross terms of the centred, weighted point sets
-        sxx = float(wpx @ qx) - W * pcx * qcx
-        syy = float(wpy @ qy) - W * pcy * qcy
-        sxy = float(wpx @ qy) - W * pcx * qcy
-        syx = float(wpy @ qx) - W * pcy * qcx
-        th = math.atan2(sxy - syx, sxx + syy)
+        w = 1.0 / (self.sr2 + self.sb2 * (rs * rs))
+        # every weighted sum the fit needs, in one product
+        cols = np.stack((px, py, q[:, 0], q[:, 1], px * q[:, 0], py * q[:, 1], px * q[:, 1], py * q[:, 0], rs * rs))
+        W = float(np.add.reduce(w))
+        Spx, Spy, Sqx, Sqy, Sxx, Syy, Sxy, Syx, Srr = (cols @ w).tolist()
+        pcx, pcy, qcx, qcy = Spx / W, Spy / W, Sqx / W, Sqy / W
+        th = math.atan2((Sxy - W * pcx * qcy) - (Syx - W * pcy * qcx), (Sxx - W * pcx * qcx) + (Syy - W * pcy * qcy))
         ct, st = math.cos(th), math.sin(th)
         tx = qcx - (ct * pcx - st * pcy)
         ty = qcy - (st * pcx + ct * pcy)
-        ux = ct * px - st * py
-        uy = st * px + ct * py
-        ex = ux + tx - qx
-        ey = uy + ty - qy
+        ex = (ct * px - st * py + tx) - q[:, 0]
+        ey = (st * px + ct * py + ty) - q[:, 1]
         z = (ex * ex + ey * ey) * w
-        if float(z.max()) > self.res2:
+        if float(np.maximum.reduce(z)) > self.res2:
             return None
-        # information matrix of (tx, ty, theta) for isotropic detection noise of variance 1/w
-        a = -float(w @ uy)
-        c = float(w @ ux)
-        e = float(w @ (ux * ux + uy * uy))
+        # information matrix of (tx, ty, theta) for isotropic detection noise of variance 1/w;
+        # sums of the rotated points follow from the sums of the unrotated ones
+        a = -(st * Spx + ct * Spy)
+        c = ct * Spx - st * Spy
+        e = Srr
         det_t = W * (W * e - c * c) - a * a * W
         if det_t <= 0:
             return None
-        # closed-form inverse of [[W, 0, a], [0, W, c], [a, c, e]]
         i00 = (W * e - c * c) / det_t
         i01 = (a * c) / det_t
         i02 = -(a * W) / det_t
@@ -243,12 +235,72 @@ class TrackingLocalizer:
         tr = i00 + i11
         lam = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - (i00 * i11 - i01 * i01), 0.0))
         assoc = np.full(n, -1, dtype=np.int64)
-        if sel is None:
-            if nm < len(m):
-                assoc[np.flatnonzero(m)] = idx
-            else:
-                assoc[:] = idx
-        else:
-            assoc[sel[m] if nm < len(m) else sel] = idx
+        pos = np.arange(n) if sel is None else sel
+        assoc[pos[m] if nm < len(m) else pos] = idx
         return Fix(True, tx, ty, (th + math.pi) % (2 * math.pi) - math.pi, cov, math.sqrt(max(lam, 0.0)),
-                   idx.astype(np.int64), n - nm, "", assoc, float(z.sum()), 2 * nm - 3)
+                   idx, n - nm, "", assoc, float(np.add.reduce(z)), 2 * nm - 3)
+
+
+class _GateGrid:
+    """Reflectors by cell of a square grid ``2 x gate`` wide: each cell lists (up to two) the
+    reflectors whose gate disc overlaps it, so matching a point is one array lookup."""
+
+    MAX_CELLS = 40_000_000
+
+    def __init__(self, xy: np.ndarray, gate: float) -> None:
+        self.gate2 = gate * gate
+        self.ok = len(xy) >= 3
+        if not self.ok:
+            return
+        c = self.c = 2.0 * gate
+        self.x0 = float(xy[:, 0].min()) - 2 * c
+        self.y0 = float(xy[:, 1].min()) - 2 * c
+        nx = int((xy[:, 0].max() - self.x0) / c) + 3
+        ny = int((xy[:, 1].max() - self.y0) / c) + 3
+        if nx * ny > self.MAX_CELLS:
+            self.ok = False
+            return
+        self.nx, self.ny = nx, ny
+        slot0 = np.full(nx * ny, -1, dtype=np.int64)
+        slot1 = np.full(nx * ny, -1, dtype=np.int64)
+        ids = np.arange(len(xy))
+        keys = []
+        for dx in (-gate, gate):
+            for dy in (-gate, gate):
+                ix = ((xy[:, 0] + dx - self.x0) / c).astype(np.int64)
+                iy = ((xy[:, 1] + dy - self.y0) / c).astype(np.int64)
+                keys.append(ix * ny + iy)
+        k = np.concatenate(keys)
+        v = np.tile(ids, 4)
+        kv = np.unique(np.stack([k, v], axis=1), axis=0)
+        first = np.ones(len(kv), dtype=bool)
+        first[1:] = kv[1:, 0] != kv[:-1, 0]
+        slot0[kv[first, 0]] = kv[first, 1]
+        rest = kv[~first]
+        second = np.ones(len(rest), dtype=bool)
+        second[1:] = rest[1:, 0] != rest[:-1, 0]
+        slot1[rest[second, 0]] = rest[second, 1]
+        if (~second).any():
+            self.ok = False  # three reflectors within a gate of one spot: too dense for this grid
+            return
+        self.two = bool((slot1 >= 0).any())
+        self.slot0, self.slot1, self.xy = slot0, slot1, xy
+
+    def match(self, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
+        """Index of the reflector within the gate of each point, or -1."""
+        ix = ((mx - self.x0) * (1.0 / self.c)).astype(np.int64)
+        iy = ((my - self.y0) * (1.0 / self.c)).astype(np.int64)
+        key = ix * self.ny + iy
+        np.clip(key, 0, len(self.slot0) - 1, out=key)
+        cand = self.slot0[key]
+        q = self.xy[cand]
+        d2 = (q[:, 0] - mx) ** 2 + (q[:, 1] - my) ** 2
+        if self.two:
+            c1 = self.slot1[key]
+            q1 = self.xy[c1]
+            d21 = (q1[:, 0] - mx) ** 2 + (q1[:, 1] - my) ** 2
+            better = (c1 >= 0) & (d21 < d2)
+            cand = np.where(better, c1, cand)
+            d2 = np.where(better, d21, d2)
+        out = np.where((cand >= 0) & (d2 <= self.gate2), cand, -1)
+        return out

@@ -167,13 +167,12 @@ class Scan:
 
 
 class _Cell:
-    __slots__ = ("cand", "cx", "cy", "pair_c", "pair_planes")
+    __slots__ = ("cand", "xy", "pair_c", "pair_planes")
 
-    def __init__(self, cand: NDArray[np.int64], cx: NDArray[np.float64], cy: NDArray[np.float64],
-                 pair_c: NDArray[np.int64], pair_planes: NDArray[np.float64]) -> None:
+    def __init__(self, cand: NDArray[np.int64], xy: NDArray[np.float64], pair_c: NDArray[np.int64],
+                 pair_planes: NDArray[np.float64]) -> None:
         self.cand = cand
-        self.cx = cx
-        self.cy = cy
+        self.xy = xy
         self.pair_c = pair_c
         self.pair_planes = pair_planes
 
@@ -203,6 +202,9 @@ class Lidar:
         self.min_range = float(min_range)
         # the full-hit rule caps the useful range: diameter >= range * resolution
         self.reach = min(self.max_range, diameter / resolution if resolution > 0 else math.inf)
+        self.reach2 = self.reach * self.reach
+        self.min2 = self.min_range * self.min_range
+        self.max2 = self.max_range * self.max_range
         self.range_noise = float(range_noise)
         self.bearing_noise = float(bearing_noise)
         self.miss_prob = float(miss_prob)
@@ -215,6 +217,7 @@ class Lidar:
         for k, poly in enumerate(_piece_bounds(obstacles)):
             lo[k], hi[k] = poly[:2], poly[2:]
         self.piece_lo, self.piece_hi = lo, hi
+        self.piece_vertices = _piece_vertices(obstacles)
         self._tree = cKDTree(self.xy) if len(self.xy) else None
         shared = cells if cells is not None else {}
         key = (self.reach, self.min_range, self.cell, len(self.xy), len(self.planes))
@@ -227,13 +230,15 @@ class Lidar:
         cx, cy = x0 + c / 2, y0 + c / 2
         empty_i = np.zeros(0, dtype=np.int64)
         if self._tree is None:
-            return _Cell(empty_i, np.zeros(0), np.zeros(0), empty_i, np.zeros((0, 4, 3)))
+            return _Cell(empty_i, np.zeros((0, 2)), empty_i, np.zeros((0, 4, 3)))
         cand = np.asarray(self._tree.query_ball_point((cx, cy), self.reach + c * math.sqrt(0.5) + 1e-6),
                           dtype=np.int64)
         cand.sort()
         pts = self.xy[cand]
+        pair_c, pair_planes = empty_i, np.zeros((0, 4, 3))
         if len(cand) and len(self.planes):
-            # pieces whose box meets the box around the cell and the reflector
+            # pieces whose box meets the box around the cell and the reflector: the only ones
+            # that can cut a ray from inside the cell to that reflector
             bx0 = np.minimum(pts[:, 0], x0)[:, None]
             bx1 = np.maximum(pts[:, 0], x0 + c)[:, None]
             by0 = np.minimum(pts[:, 1], y0)[:, None]
@@ -241,98 +246,105 @@ class Lidar:
             touch = ((self.piece_lo[None, :, 0] < bx1) & (self.piece_hi[None, :, 0] > bx0)
                      & (self.piece_lo[None, :, 1] < by1) & (self.piece_hi[None, :, 1] > by0))
             pc, pk = np.nonzero(touch)
-            # hidden from all four corners by one convex piece -> hidden from the whole cell
-            corners = ((x0, y0), (x0 + c, y0), (x0, y0 + c), (x0 + c, y0 + c))
-            hidden_all = np.ones(len(pc), dtype=bool)
+            corners = np.array([(x0, y0), (x0 + c, y0), (x0 + c, y0 + c), (x0, y0 + c)])
             qx, qy = pts[pc, 0], pts[pc, 1]
             planes = self.planes[pk]
-            for ax, ay in corners:
-                hidden_all &= segments_blocked(np.full(len(pc), ax), np.full(len(pc), ay), qx, qy, planes)
+            n = len(pc)
+            from_corner = np.stack([segments_blocked(np.full(n, ax), np.full(n, ay), qx, qy, planes)
+                                    for ax, ay in corners])
+            # hidden from all four corners by one convex piece -> hidden from the whole cell
+            hidden_all = from_corner.all(axis=0)
+            # a piece that cuts no corner ray, does not overlap the cell and has no vertex inside
+            # the hull of the cell and the reflector cannot cut any ray: the pair is clear
+            clear = ~from_corner.any(axis=0)
+            if clear.any():
+                ci = np.flatnonzero(clear)
+                lo, hi = self.piece_lo[pk[ci]], self.piece_hi[pk[ci]]
+                overlaps = (lo[:, 0] < x0 + c) & (hi[:, 0] > x0) & (lo[:, 1] < y0 + c) & (hi[:, 1] > y0)
+                inside = _vertices_in_fan(self.piece_vertices[pk[ci]], qx[ci], qy[ci], corners)
+                clear[ci[overlaps | inside]] = False
             hidden = np.zeros(len(cand), dtype=bool)
             hidden[pc[hidden_all]] = True
             keep = ~hidden
             new_pos = np.cumsum(keep) - 1
-            sel = keep[pc]
+            sel = keep[pc] & ~clear
             pair_c = new_pos[pc[sel]]
             pair_planes = np.ascontiguousarray(self.planes[pk[sel]])
             cand = cand[keep]
             pts = pts[keep]
-        else:
-            pair_c, pair_planes = empty_i, np.zeros((0, 4, 3))
-        return _Cell(cand, np.ascontiguousarray(pts[:, 0]), np.ascontiguousarray(pts[:, 1]), pair_c, pair_planes)
+        return _Cell(cand, np.ascontiguousarray(pts), pair_c, pair_planes)
 
-    def visible(self, x: float, y: float) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
-        """Reflectors visible from the lidar at ``(x, y)``: indices, dx, dy (map frame)."""
+    def _lookup(self, x: float, y: float) -> _Cell:
         key = (math.floor(x / self.cell), math.floor(y / self.cell))
         cell = self._cells.get(key)
         if cell is None:
             cell = self._cells[key] = self._cell(*key)
-        dx = cell.cx - x
-        dy = cell.cy - y
-        r2 = dx * dx + dy * dy
-        ok = (r2 <= self.reach * self.reach) & (r2 >= self.min_range * self.min_range)
+        return cell
+
+    def visible(self, x: float, y: float) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
+        """Reflectors visible from the lidar at ``(x, y)``: indices and offsets ``(n, 2)`` (map frame)."""
+        cell = self._lookup(x, y)
+        d = cell.xy - (x, y)
+        r2 = np.einsum("ij,ij->i", d, d)
+        ok = (r2 <= self.reach2) & (r2 >= self.min2)
         if len(cell.pair_c):
             pc = cell.pair_c
             live = ok[pc]
             if live.any():
                 pc = pc[live]
                 n = len(pc)
-                blocked = segments_blocked(np.full(n, x), np.full(n, y), cell.cx[pc], cell.cy[pc],
-                                           cell.pair_planes[live])
+                q = cell.xy[pc]
+                blocked = segments_blocked(np.full(n, x), np.full(n, y), q[:, 0], q[:, 1], cell.pair_planes[live])
                 ok[pc[blocked]] = False
-        return cell.cand[ok], dx[ok], dy[ok]
+        return cell.cand[ok], d[ok]
 
     # ------------------------------------------------------------------ readings
     def scan(self, x: float, y: float, heading: float, noise: Pool, uniform: Pool) -> Scan:
-        """One scan from the lidar pose ``(x, y, heading)``: noisy ranges and bearings, false returns."""
-        for z in self.outages:
-            if z.contains(x, y):
-                idx = np.zeros(0, dtype=np.int64)
-                dx = dy = np.zeros(0)
-                break
+        """One scan from the lidar pose ``(x, y, heading)``: noisy ranges and bearings, false returns.
+
+        Returns come in no particular order (true detections first, then false ones); the
+        software does not rely on beam order.
+        """
+        if self.outages and any(z.contains(x, y) for z in self.outages):
+            idx = np.zeros(0, dtype=np.int64)
+            d = np.zeros((0, 2))
         else:
-            idx, dx, dy = self.visible(x, y)
+            idx, d = self.visible(x, y)
         n_vis = len(idx)
         if self.miss_prob > 0 and n_vis:
             seen = uniform.take(n_vis) >= self.miss_prob
-            idx, dx, dy = idx[seen], dx[seen], dy[seen]
-        r = np.sqrt(dx * dx + dy * dy)
-        b = np.arctan2(dy, dx) - heading
+            idx, d = idx[seen], d[seen]
         truth = idx
         if self.interference:
-            fx, fy = self._false_returns(x, y, uniform)
-            if len(fx):
-                fdx, fdy = fx - x, fy - y
-                fr = np.sqrt(fdx * fdx + fdy * fdy)
-                keep = (fr >= self.min_range) & (fr <= self.max_range)
+            f = self._false_returns(x, y, uniform)
+            if f is not None:
+                fd = f - (x, y)
+                fr2 = np.einsum("ij,ij->i", fd, fd)
+                keep = (fr2 >= self.min2) & (fr2 <= self.max2)
                 if keep.any():
-                    r = np.concatenate([r, fr[keep]])
-                    b = np.concatenate([b, np.arctan2(fdy[keep], fdx[keep]) - heading])
+                    d = np.concatenate([d, fd[keep]])
                     truth = np.concatenate([truth, np.full(int(keep.sum()), -1, dtype=np.int64)])
-        m = len(r)
-        if m:
-            e = noise.take(2 * m)
-            r = r + self.range_noise * e[:m]
-            b = b + self.bearing_noise * e[m:]
-            b = (b + math.pi) % (2 * math.pi) - math.pi
-            order = np.argsort(b, kind="stable")  # a scan reports returns in beam order
-            r, b, truth = r[order], b[order], truth[order]
+        m = len(d)
+        e = noise.take(2 * m)
+        r = np.hypot(d[:, 0], d[:, 1])
+        r += self.range_noise * e[:m]
+        b = np.arctan2(d[:, 1], d[:, 0])
+        b += self.bearing_noise * e[m:] - heading
+        b = (b + math.pi) % (2 * math.pi) - math.pi
         return Scan(r, b, truth, n_vis)
 
-    def _false_returns(self, x: float, y: float, uniform: Pool) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        xs: list[NDArray[np.float64]] = []
-        ys: list[NDArray[np.float64]] = []
+    def _false_returns(self, x: float, y: float, uniform: Pool) -> NDArray[np.float64] | None:
+        parts: list[NDArray[np.float64]] = []
         for z in self.interference:
             if z.distance(x, y) > self.max_range:
                 continue
             k = _poisson(z.rate, uniform)
             if k:
-                u = uniform.take(2 * k)
-                xs.append(z.x0 + (z.x1 - z.x0) * u[:k])
-                ys.append(z.y0 + (z.y1 - z.y0) * u[k:])
-        if not xs:
-            return np.zeros(0), np.zeros(0)
-        return np.concatenate(xs), np.concatenate(ys)
+                u = uniform.take(2 * k).reshape(k, 2)
+                parts.append(np.array([z.x0, z.y0]) + u * (z.x1 - z.x0, z.y1 - z.y0))
+        if not parts:
+            return None
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
 
 def _poisson(lam: float, uniform: Pool) -> int:
@@ -361,3 +373,46 @@ def _piece_bounds(obstacles: Sequence[shapely.Polygon]) -> list[tuple[float, flo
         for tri in _triangles(poly):
             out.append(tri.bounds)
     return out
+
+
+def _piece_vertices(obstacles: Sequence[shapely.Polygon]) -> NDArray[np.float64]:
+    """Corners of each convex piece (K, 4, 2), triangles padded with their first corner."""
+    out: list[list[tuple[float, float]]] = []
+    for poly in obstacles:
+        if poly.is_empty:
+            continue
+        x0, y0, x1, y1 = poly.bounds
+        if abs(poly.area - (x1 - x0) * (y1 - y0)) <= 1e-9 * max(1.0, poly.area):
+            out.append([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
+            continue
+        for tri in _triangles(poly):
+            c = [tuple(p) for p in np.asarray(tri.exterior.coords)[:3]]
+            out.append([*c, c[0]])
+    return np.array(out, dtype=float).reshape(-1, 4, 2)
+
+
+def _vertices_in_fan(verts: NDArray[np.float64], qx: NDArray[np.float64], qy: NDArray[np.float64],
+                     corners: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """Whether any vertex of each piece (P, 4, 2) lies in the hull of the cell and its reflector.
+
+    The hull is the cell plus the four triangles (reflector, corner i, corner i+1); a point in
+    the cell counts as inside too (that case is handled as an overlap by the caller anyway).
+    """
+    vx, vy = verts[..., 0], verts[..., 1]  # (P, 4)
+    inside = np.zeros(vx.shape, dtype=bool)
+    X = np.stack([qx, qy], axis=1)[:, None, :]  # (P, 1, 2)
+    for i in range(4):
+        a, b = corners[i], corners[(i + 1) % 4]
+        tri = (X[..., 0], X[..., 1], a[0], a[1], b[0], b[1])
+        inside |= _in_triangle(vx, vy, *tri)
+    return inside.any(axis=1)
+
+
+def _in_triangle(px: NDArray[np.float64], py: NDArray[np.float64], ax: Any, ay: Any, bx: float, by: float,
+                 cx: float, cy: float) -> NDArray[np.bool_]:
+    d1 = (px - bx) * (ay - by) - (ax - bx) * (py - by)
+    d2 = (px - cx) * (by - cy) - (bx - cx) * (py - cy)
+    d3 = (px - ax) * (cy - ay) - (cx - ax) * (py - ay)
+    neg = (d1 < -1e-12) | (d2 < -1e-12) | (d3 < -1e-12)
+    pos = (d1 > 1e-12) | (d2 > 1e-12) | (d3 > 1e-12)
+    return ~(neg & pos)

@@ -1,0 +1,86 @@
+"""Real-time factor of the mission simulator on every example mission (median of 3 runs).
+
+Prints, per mission and scheme: simulated seconds, wall seconds, the real-time factor
+(simulated / wall), steps and scans, and the cost per step and per scan of the parts (lidar
+model, fix) measured separately on the run's own poses. The first run of a mission also builds
+the lidar's visibility cells; it is reported apart ("cold").
+
+    .venv/bin/python benchmarks/bench_sim.py [--repeats 3] [MISSION ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from reflectorcli.sim import load_mission, simulate  # noqa: E402
+from reflectorcli.sim.estimator import TrackingLocalizer  # noqa: E402
+from reflectorcli.sim.runner import sim_parts  # noqa: E402
+from reflectorcli.sim.sensors import Pool  # noqa: E402
+
+
+def parts_cost(mission, result) -> tuple[float, float]:
+    """Microseconds per scan of the lidar model and of the fix, on the run's own lidar poses."""
+    tr = result.trace
+    parts = sim_parts(mission)
+    mx = mission.topo.lidar.mount_x
+    every = max(1, round(1.0 / (mission.topo.lidar.rate_hz * mission.spec.sim.dt_s)))
+    idx = np.arange(0, len(tr), every)
+    x, y, h = tr["x_m"][idx], tr["y_m"][idx], tr["heading_rad"][idx]
+    lx, ly = x + mx * np.cos(h), y + mx * np.sin(h)
+    noise, uni = Pool(np.random.default_rng(0)), Pool(np.random.default_rng(1), "uniform")
+    t0 = time.perf_counter()
+    scans = [parts.lidar.scan(float(a), float(b), float(c), noise, uni) for a, b, c in zip(lx, ly, h)]
+    t_scan = (time.perf_counter() - t0) / len(idx)
+    tracker = TrackingLocalizer(parts.localizer)
+    t0 = time.perf_counter()
+    for a, b, c, sc in zip(lx, ly, h, scans):
+        tracker.locate((float(a), float(b), float(c)), sc.ranges, sc.bearings)
+    t_fix = (time.perf_counter() - t0) / len(idx)
+    return t_scan * 1e6, t_fix * 1e6
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("missions", nargs="*", type=Path)
+    ap.add_argument("--repeats", type=int, default=3)
+    args = ap.parse_args()
+    files = args.missions or sorted((ROOT / "missions").glob("*.yaml"))
+    print(f"{'mission':<22} {'scheme':<6} {'sim s':>7} {'cold s':>7} {'wall s':>7} {'x real time':>11} "
+          f"{'steps':>6} {'scans':>6} {'us/step':>8} {'lidar us/scan':>13} {'fix us/scan':>11}")
+    worst = math.inf
+    for f in files:
+        mission = load_mission(f)
+        for scheme in ("limit", "pid"):
+            t0 = time.perf_counter()
+            res = simulate(mission, scheme=scheme)
+            cold = time.perf_counter() - t0
+            walls = []
+            for _ in range(args.repeats):
+                t0 = time.perf_counter()
+                res = simulate(mission, scheme=scheme)
+                walls.append(time.perf_counter() - t0)
+            wall = statistics.median(walls)
+            rtf = res.sim_time_s / wall
+            worst = min(worst, rtf)
+            traced = simulate(mission, scheme=scheme, record_trace=True)
+            us_scan, us_fix = parts_cost(mission, traced)
+            per_step = (wall - res.scans * (us_scan + us_fix) * 1e-6) / max(res.steps, 1) * 1e6
+            print(f"{mission.name:<22} {scheme:<6} {res.sim_time_s:7.1f} {cold:7.3f} {wall:7.3f} {rtf:11.0f} "
+                  f"{res.steps:6d} {res.scans:6d} {per_step:8.1f} {us_scan:13.1f} {us_fix:11.1f}"
+                  f"   {'ok' if res.ok else 'FAILED'}")
+    print(f"\nslowest: {worst:.0f}x real time (target >= 1000x at dt 0.02 s with a 10-15 Hz lidar)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
