@@ -443,7 +443,7 @@ def survey_imk(plan: SurveyPlan, *, layer: int = 0, landmark_type: int = IMK_TYP
     if n and np.abs(mm).max() > 2**31 - 1:
         raise UsageError("a reflector lies more than 2,147 km from the origin; imk coordinates are 32-bit mm")
     lines = [
-        f"# reflector layout for SICK NAV350/NAV2xx laser positioning: map {plan.layout.map_name}",
+        f"# reflector layout (landmark layout) for SICK NAV350 laser positioning: map {plan.layout.map_name}",
         "# written by reflectorcli survey; globID = seq of the installer's sheet (walking order)",
         f"# units: mm; type {landmark_type} subtype {subtype} (cylindrical pole reflector), "
         f"size = diameter; layer {layer}",

@@ -118,7 +118,8 @@ def survey_html(plan: SurveyPlan) -> str:
         "(<code>reflectorcli survey MAP --check MEASURED.csv</code>).</p>",
         "<figure>",
         svg_drawing(plan, labels=n <= OVERVIEW_LABEL_LIMIT, dimensions=n <= OVERVIEW_LABEL_LIMIT,
-                    title=f"{name}: overview, {n:,} reflectors", id_prefix="overview-"),
+                    title=f"{name}: overview, {n:,} reflectors", id_prefix="overview-",
+                    zones=len(plan.zones) > 1),
         "</figure>",
         "<h2>Zones</h2>",
         '<table class="zones"><thead><tr><th>zone</th><th>x from</th><th>x to</th><th>y from</th>'

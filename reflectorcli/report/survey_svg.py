@@ -123,7 +123,8 @@ def _overlaps(b: Sequence[float], box: tuple[float, float, float, float]) -> boo
 
 def svg_drawing(plan: SurveyPlan, *, window: tuple[float, float, float, float] | None = None,
                 rows: Iterable[int] | None = None, labels: bool = True, dimensions: bool = True,
-                title: str | None = None, furniture: bool = True, id_prefix: str = "") -> str:
+                title: str | None = None, furniture: bool = True, id_prefix: str = "",
+                zones: bool = False) -> str:
     """One ``<svg>`` element of the survey drawing.
 
     Parameters
@@ -143,6 +144,8 @@ def svg_drawing(plan: SurveyPlan, *, window: tuple[float, float, float, float] |
         Draw the title, scale bar and north arrow in a band around the map area.
     id_prefix
         Prefix of every element id, so several drawings can share one HTML page.
+    zones
+        Outline the sheet zones (html pages) with their names, for an overview.
     """
     p = id_prefix
     topo = plan.topo
@@ -284,6 +287,16 @@ def svg_drawing(plan: SurveyPlan, *, window: tuple[float, float, float, float] |
             parts.append(f'<text class="reft" x="{_u(frame.u(rp.x + 0.25 * spacing))}" '
                          f'y="{_u(frame.v(rp.y - 0.1 * spacing))}">{escape(rp.id)}</text>')
         parts.append("</g>")
+    if zones and plan.zones:
+        parts.append(f'<g id="{p}zones" font-size="{_u(2.5 * font)}">')
+        for z in plan.zones:
+            zx0, zy0, zx1, zy1 = z.bounds
+            parts.append(f'<rect x="{_u(frame.u(zx0))}" y="{_u(frame.v(zy1))}" width="{_u((zx1 - zx0) * UNIT_PER_M)}" '
+                         f'height="{_u((zy1 - zy0) * UNIT_PER_M)}" fill="none" stroke="#6d4c41" '
+                         f'stroke-width="{_u(0.2 * font)}" stroke-dasharray="{_u(2 * font)} {_u(font)}"/>'
+                         f'<text x="{_u(frame.u(zx0) + font)}" y="{_u(frame.v(zy1) + 3 * font)}" fill="#6d4c41">'
+                         f"{escape(z.name)}</text>")
+        parts.append("</g>")
     parts.append("</g>")  # clip
 
     if furniture:
@@ -294,40 +307,44 @@ def svg_drawing(plan: SurveyPlan, *, window: tuple[float, float, float, float] |
 
 def _furniture(plan: SurveyPlan, frame: _Frame, box: tuple[float, float, float, float], band: float,
                shown: int, title: str | None, p: str) -> list[str]:
-    """Title, frame line, scale bar and north arrow in the bands above and below the map area."""
+    """Title above the map area; scale bar (left) and north arrow (right) below it."""
     wx0, wy0, wx1, wy1 = box
-    fs = 0.38 * band * UNIT_PER_M
-    out = [f'<rect x="0" y="{_u(frame.v(wy1))}" width="{_u(frame.width)}" '
-           f'height="{_u((wy1 - wy0) * UNIT_PER_M)}" fill="none" stroke="#9e9e9e" stroke-width="{_u(0.1 * fs)}"/>']
+    bu = band * UNIT_PER_M
     if title is None:
         title = f"{plan.layout.map_name}: {len(plan):,} reflectors"
-    out.append(f'<text class="title" x="{_u(0.3 * band * UNIT_PER_M)}" y="{_u(0.62 * band * UNIT_PER_M)}" '
-               f'font-size="{_u(fs)}">{escape(title)}'
-               f'<tspan font-weight="normal"> · {shown:,} shown · scale 1:{PRINT_SCALE} at 100 % · metres'
-               f"</tspan></text>")
-    # scale bar: four equal parts, alternately filled
+    rest = f" · {shown:,} shown · scale 1:{PRINT_SCALE} at 100 % · metres"
+    # shrink the title until it fits the width (0.6 em per character is generous for sans fonts)
+    fs = min(0.38 * bu, 0.92 * frame.width / (0.6 * (len(title) + len(rest))))
+    small = min(0.3 * bu, 1.1 * fs)
+    out = [f'<rect x="0" y="{_u(frame.v(wy1))}" width="{_u(frame.width)}" '
+           f'height="{_u((wy1 - wy0) * UNIT_PER_M)}" fill="none" stroke="#9e9e9e" stroke-width="{_u(0.03 * bu)}"/>']
+    out.append(f'<text class="title" x="{_u(0.02 * frame.width)}" y="{_u(0.62 * bu)}" '
+               f'font-size="{_u(fs)}">{escape(title)}<tspan font-weight="normal">{escape(rest)}</tspan></text>')
+    # scale bar: four equal parts, alternately filled, in the bottom band on the left
     length = nice_length((wx1 - wx0) / 4)
-    y_bar = frame.v(wy0) + 0.35 * band * UNIT_PER_M
-    hb = 0.18 * band * UNIT_PER_M
-    x_bar = 0.3 * band * UNIT_PER_M
+    y_bar = frame.v(wy0) + 0.2 * bu
+    hb = 0.16 * bu
+    x_bar = 0.02 * frame.width + 0.3 * small
     step = length / 4 * UNIT_PER_M
-    out.append(f'<g id="{p}scale-bar" data-length-m="{fmt_num(length)}" font-size="{_u(0.8 * fs)}">')
+    out.append(f'<g id="{p}scale-bar" data-length-m="{fmt_num(length)}" font-size="{_u(small)}">')
     for i in range(4):
         out.append(f'<rect class="bar{i % 2}" x="{_u(x_bar + i * step)}" y="{_u(y_bar)}" width="{_u(step)}" '
-                   f'height="{_u(hb)}" stroke-width="{_u(0.06 * fs)}"/>')
+                   f'height="{_u(hb)}" stroke-width="{_u(0.02 * bu)}"/>')
     for i, lab in ((0, "0"), (4, f"{fmt_num(length)} m")):
-        out.append(f'<text x="{_u(x_bar + i * step)}" y="{_u(y_bar + hb + 0.9 * fs)}" '
+        out.append(f'<text x="{_u(x_bar + i * step)}" y="{_u(y_bar + hb + 1.1 * small)}" '
                    f'text-anchor="middle">{lab}</text>')
     out.append("</g>")
-    # north arrow at the top right, pointing to map +y
-    ax = frame.width - 0.9 * band * UNIT_PER_M
-    top = 0.12 * band * UNIT_PER_M
-    bot = 0.88 * band * UNIT_PER_M
-    hw = 0.16 * band * UNIT_PER_M
-    out.append(f'<g id="{p}north-arrow" font-size="{_u(0.8 * fs)}">'
-               f'<path d="M{_u(ax)},{_u(top)}L{_u(ax + hw)},{_u(bot)}L{_u(ax)},{_u(0.7 * bot)}'
+    # north arrow in the bottom band on the right, pointing to map +y
+    top = frame.v(wy0) + 0.1 * bu
+    bot = frame.v(wy0) + 0.9 * bu
+    hw = 0.14 * bu
+    ax = frame.width - 0.02 * frame.width - hw
+    notch = top + 0.7 * (bot - top)
+    out.append(f'<g id="{p}north-arrow" font-size="{_u(small)}">'
+               f'<path d="M{_u(ax)},{_u(top)}L{_u(ax + hw)},{_u(bot)}L{_u(ax)},{_u(notch)}'
                f'L{_u(ax - hw)},{_u(bot)}Z" fill="#212121"/>'
-               f'<text x="{_u(ax - 1.5 * hw)}" y="{_u(0.6 * bot)}" text-anchor="end">N (map +y)</text></g>')
+               f'<text x="{_u(ax - 1.6 * hw)}" y="{_u(top + 0.65 * (bot - top))}" text-anchor="end">'
+               f"N (map +y)</text></g>")
     return out
 
 
