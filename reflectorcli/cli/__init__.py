@@ -11,6 +11,7 @@ from .common import app
 
 # Register commands, in the order `--help` lists them.
 from . import layout as _layout  # noqa: E402,F401
+from . import check as _check  # noqa: E402,F401
 from . import run as _run  # noqa: E402,F401
 from . import doctor as _doctor  # noqa: E402,F401
 from . import survey as _survey  # noqa: E402,F401

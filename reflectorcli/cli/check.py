@@ -1,0 +1,112 @@
+"""``reflectorcli check``: coverage and geometry of every road, both directions."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
+import typer
+
+from ..errors import UsageError
+from .common import EXIT_FAIL, app, check_writable, emit_json, err, handled, out
+
+__all__ = ["check_cmd"]
+
+
+class _LazyProgress:
+    """A rich progress bar on stderr that appears only once the work has taken over a second."""
+
+    def __init__(self, enabled: bool, delay_s: float = 1.0) -> None:
+        self.enabled = enabled
+        self.delay_s = delay_s
+        self.t0 = time.perf_counter()
+        self.bar: Any = None
+        self.task: Any = None
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        if not self.enabled:
+            return
+        if self.bar is None:
+            if time.perf_counter() - self.t0 < self.delay_s:
+                return
+            from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+            self.bar = Progress(TextColumn("checking coverage: {task.description}"), BarColumn(),
+                                TimeElapsedColumn(), console=err, transient=True)
+            self.bar.start()
+            self.task = self.bar.add_task(stage, total=1.0)
+        self.bar.update(self.task, completed=fraction, description=stage)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+            self.bar = None
+
+
+@app.command("check")
+def check_cmd(
+    map_file: Annotated[Path, typer.Argument(metavar="MAP", help="Map file (YAML), e.g. maps/paper-1m.yaml.")],
+    layout_file: Annotated[Optional[Path], typer.Option(
+        "--layout", metavar="L.yaml",
+        help="Check this layout file (from `layout -o`, or an as-built one) instead of generating the layout.")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+    plot: Annotated[Optional[Path], typer.Option(
+        "--plot", metavar="FILE.svg|png", help="Draw the map with gaps and the geometry quality along roads.")] = None,
+    max_std_m: Annotated[float, typer.Option(
+        "--max-std-m", metavar="X", min=0.0,
+        help="Tolerance of the position std (Cramér-Rao bound) of a fix; above it a stretch is a "
+             "'geometry' gap.")] = 0.01,
+    step_m: Annotated[Optional[float], typer.Option(
+        "--step-m", metavar="S", min=0.0,
+        help="Sample spacing of the geometry grading (default: a tenth of the grid spacing, at most 0.1 m). "
+             "Visibility gaps are exact whatever the step.")] = None,
+) -> None:
+    """Prove every road is covered: from every point of every road, in both directions, at least
+    two reflectors ahead and three in all must be visible (range, full hit, line of sight), the
+    fix's position std must stay within --max-std-m, and calibration nodes must see all their
+    corner reflectors. Exit 1 on any gap.
+
+    Example: reflectorcli check maps/paper-1m.yaml --plot out/paper-coverage.svg
+    """
+    with handled():
+        from ..coverage import check_coverage
+        from ..layout import generate_layout, load_layout
+        from ..topology import load_map
+
+        if plot is not None:
+            from ..report.plots import check_plot_path  # matplotlib only when drawing
+
+            check_plot_path(plot)
+            check_writable(plot, "plot")
+        if step_m is not None and not step_m > 0:
+            raise UsageError("--step-m must be positive")
+        t0 = time.perf_counter()
+        topo = load_map(map_file)
+        if layout_file is not None:
+            lay = load_layout(layout_file)
+            if lay.map_name != topo.name:
+                err.print(f"[yellow]warning:[/] layout '{layout_file}' was made for map '{lay.map_name}', "
+                          f"not '{topo.name}'")
+        else:
+            lay = generate_layout(topo)
+        progress = _LazyProgress(enabled=True)
+        try:
+            res = check_coverage(topo, lay, max_std_m=max_std_m, step_m=step_m, progress=progress)
+        finally:
+            progress.close()
+        elapsed = time.perf_counter() - t0
+        if plot is not None:
+            from ..report.coverage_report import plot_coverage
+
+            plot_coverage(topo, lay, res, plot)
+        if json_out:
+            emit_json(res.to_json_dict())
+        else:
+            from ..report.coverage_report import coverage_summary
+
+            out.print(coverage_summary(res, elapsed_s=elapsed))
+            if plot is not None:
+                out.print(f"wrote drawing {plot}")
+        if not res.passed:
+            raise typer.Exit(EXIT_FAIL)

@@ -1,0 +1,203 @@
+"""Rendering of :class:`~reflectorcli.coverage.CoverageResult`: rich tables and a map drawing.
+
+Builds renderables and writes pictures; never prints. matplotlib is imported only by
+:func:`plot_coverage`, so the terminal report stays fast.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import TYPE_CHECKING
+
+import numpy as np
+from rich.console import Group, RenderableType
+from rich.table import Table
+from rich.text import Text
+
+from ..topology import fmt_num
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..coverage import CoverageResult
+    from ..layout import Layout
+    from ..topology import Topology
+
+__all__ = ["coverage_summary", "plot_coverage"]
+
+
+def _mm(v: float) -> str:
+    return "—" if not math.isfinite(v) else f"{v * 1000:.2f}"
+
+
+def _pt(p: tuple[float, float]) -> str:
+    return f"({fmt_num(p[0])}, {fmt_num(p[1])})"
+
+
+def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: float | None = None) -> RenderableType:
+    """Per-road table, gaps, calibration and association figures of a coverage check."""
+    verdict = ("PASS", "bold green") if res.passed else ("FAIL", "bold red")
+    head = Text.assemble(
+        ("Coverage ", "bold"), (res.map_name, "bold cyan"), "  ", verdict, "  ",
+        f"{res.reflectors:,} reflectors · {res.road_length:,.0f} m of road · {len(res.roads):,} roads · "
+        f"{res.samples:,} samples every {fmt_num(res.step)} m",
+        *((f" · {elapsed_s:.2f} s",) if elapsed_s is not None else ()),
+    )
+    table = Table(title="Per road (both directions: + / -)", title_justify="left", show_edge=False)
+    table.add_column("road")
+    table.add_column("length m", justify="right")
+    table.add_column("min ahead", justify="right")
+    table.add_column("min in all", justify="right")
+    table.add_column("gaps", justify="right")
+    table.add_column("gap m", justify="right")
+    table.add_column("worst std mm", justify="right")
+    # roads with gaps first, then the rest in map order
+    rows = sorted(res.roads, key=lambda r: r.gaps == 0)
+    shown = rows if len(rows) <= max_rows else rows[: max_rows - 1]
+    for r in shown:
+        style = "red" if r.gaps else None
+        table.add_row(r.road, fmt_num(r.length), f"{r.min_ahead[0]} / {r.min_ahead[1]}",
+                      f"{r.min_total[0]} / {r.min_total[1]}", str(r.gaps), f"{r.gap_length:.2f}" if r.gaps else "",
+                      _mm(r.worst_std), style=style)
+    if len(shown) < len(rows):
+        rest = rows[len(shown):]
+        table.add_row(f"… {len(rest)} more", fmt_num(sum(r.length for r in rest)),
+                      f"{min(min(r.min_ahead) for r in rest)}", f"{min(min(r.min_total) for r in rest)}",
+                      str(sum(r.gaps for r in rest)), "",
+                      _mm(max((r.worst_std for r in rest), default=math.nan)))
+    parts: list[RenderableType] = [head, table]
+
+    if res.gaps:
+        by = res.gaps_by_reason()
+        gt = Table(title=f"Gaps ({len(res.gaps)}: " + ", ".join(f"{n} {k}" for k, n in by.items() if n) + ")",
+                   title_justify="left", show_edge=False)
+        for col in ("road", "dir", "reason", "from", "to", "length m"):
+            gt.add_column(col, justify="right" if col == "length m" else "left")
+        for g in res.gaps[:max_rows]:
+            gt.add_row(g.road, g.direction, g.reason, _pt(g.start), _pt(g.end), f"{g.length:.3f}")
+        if len(res.gaps) > max_rows:
+            gt.add_row("…", "", f"{len(res.gaps) - max_rows} more (see --json)", "", "", "")
+        parts.append(gt)
+    else:
+        parts.append(Text("No gap: at least two reflectors ahead and three in all everywhere, in both directions.",
+                          style="green"))
+
+    if res.worst_at is not None:
+        road, d, x, y = res.worst_at
+        flag = "" if res.worst_std <= res.max_std else f"  (above the tolerance {_mm(res.max_std)} mm)"
+        parts.append(Text(f"Worst position std (CRLB): {_mm(res.worst_std)} mm on {road} ({d}) at "
+                          f"{_pt((x, y))}{flag}"))
+    a = res.association
+    if math.isfinite(a.margin) and a.at is not None and a.reflectors is not None:
+        parts.append(Text(f"Association margin: {a.margin:.3f} m (half the distance between {a.reflectors[0]} and "
+                          f"{a.reflectors[1]}, seen together from {a.road} ({a.direction}) at {_pt(a.at)}); "
+                          "the dead-reckoned position must stay closer than this."))
+    else:
+        parts.append(Text("Association margin: no two reflectors are ever seen together."))
+
+    bad = [c for c in res.calibration if not c.ok]
+    if res.calibration:
+        if bad:
+            ct = Table(title=f"Calibration nodes failing ({len(bad)} of {len(res.calibration)})", title_justify="left",
+                       show_edge=False)
+            for col in ("node", "x", "y", "visible", "required", "missing / hidden"):
+                ct.add_column(col, justify="right" if col in ("x", "y", "visible", "required") else "left")
+            for c in bad[:max_rows]:
+                why = ", ".join([*(f"no reflector at {_pt(p)}" for p in c.missing), *(f"{h} hidden" for h in c.hidden)])
+                ct.add_row(c.node, fmt_num(c.x), fmt_num(c.y), str(c.visible), str(c.required), why)
+            if len(bad) > max_rows:
+                ct.add_row("…", "", "", "", "", f"{len(bad) - max_rows} more (see --json)")
+            parts.append(ct)
+        else:
+            parts.append(Text(f"All {len(res.calibration):,} calibration nodes see all their corner reflectors.",
+                              style="green"))
+    return Group(*parts)
+
+
+def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", path: str | os.PathLike[str]) -> None:
+    """The map with gaps (red, drawn beside the road on the travel direction's right) and the
+    geometry quality along roads (centre lines coloured by the worse sampled position std of
+    the two directions)."""
+    from matplotlib.collections import LineCollection
+    from matplotlib.colors import LogNorm
+
+    from .plots import draw_layout, draw_map, new_map_axes, save_figure
+
+    title = f"{topo.name}: {'PASS' if res.passed else 'FAIL'} · {len(res.gaps)} gaps · worst std {_mm(res.worst_std)} mm"
+    fig, ax = new_map_axes(topo, title=title)
+    draw_map(ax, topo)
+    draw_layout(ax, topo, layout)
+
+    # geometry quality: per road and arc length, the worse of the two directions
+    prof = res.profile
+    if len(prof):
+        std = np.where(np.isfinite(prof.std), prof.std, np.nan)
+        key = prof.road.astype(np.int64) * 10**12 + np.rint(prof.s * 1e6).astype(np.int64)
+        order = np.lexsort((prof.direction, key))
+        ukey, first = np.unique(key[order], return_index=True)
+        worst = np.fmax.reduceat(std[order], first)
+        xy = prof.xy[order][first]
+        road = (ukey // 10**12)
+        segs = []
+        vals = []
+        for k in range(len(ukey) - 1):
+            if road[k] == road[k + 1] and np.isfinite(worst[k]) and np.isfinite(worst[k + 1]):
+                segs.append([xy[k], xy[k + 1]])
+                vals.append(max(worst[k], worst[k + 1]))
+        if segs:
+            v = np.array(vals)
+            lo = max(float(np.nanmin(v)), 1e-6)
+            hi = max(float(np.nanmax(v)), lo * 1.01, res.max_std)
+            lc = LineCollection(segs, array=v, cmap="viridis", norm=LogNorm(lo, hi), linewidths=2.0, zorder=4)
+            ax.add_collection(lc)
+            cb = fig.colorbar(lc, ax=ax, fraction=0.03, pad=0.12)
+            cb.set_label("position std (CRLB) [m]")
+
+    colours = {"ahead": "#d50000", "total": "#ff6d00", "geometry": "#aa00ff"}
+    seen: set[str] = set()
+    for g in res.gaps:
+        road = next(r for r in topo.roads if r.id == g.road)
+        pts = _road_polyline(road, min(g.s_start, g.s_end), max(g.s_start, g.s_end))
+        # draw on the right of the travel direction, so "+" and "-" gaps do not overlap
+        off = road.width * 0.3 * (-1 if g.direction == "+" else 1)
+        shifted = _offset_polyline(pts, off)
+        label = None if g.reason in seen else f"gap: {g.reason}"
+        seen.add(g.reason)
+        if len(shifted) == 1 or np.allclose(shifted[0], shifted[-1]):
+            ax.plot([shifted[0][0]], [shifted[0][1]], marker="o", ms=4, color=colours[g.reason], zorder=7, label=label)
+        else:
+            ax.plot(shifted[:, 0], shifted[:, 1], color=colours[g.reason], lw=3, solid_capstyle="butt", zorder=7,
+                    label=label)
+    if seen:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
+    save_figure(fig, path)
+
+
+def _road_polyline(road: object, s0: float, s1: float) -> np.ndarray:
+    """Points of the road's centre line between arc lengths s0 and s1."""
+    pts = []
+    acc = 0.0
+    for seg in road.segments:  # type: ignore[attr-defined]
+        a, b = acc, acc + seg.length
+        lo, hi = max(s0, a), min(s1, b)
+        if hi >= lo:
+            d = np.array(seg.direction)
+            pts.append(np.asarray(seg.a) + (lo - a) * d)
+            pts.append(np.asarray(seg.a) + (hi - a) * d)
+        acc = b
+    return np.array(pts, dtype=float).reshape(-1, 2)
+
+
+def _offset_polyline(pts: np.ndarray, off: float) -> np.ndarray:
+    """Shift each piece of an axis-parallel polyline to its left by ``off`` (negative: right)."""
+    if len(pts) < 2:
+        return pts
+    out = pts.copy()
+    for k in range(0, len(pts) - 1, 2):
+        d = pts[k + 1] - pts[k]
+        n = np.hypot(*d)
+        if n == 0:
+            continue
+        left = np.array([-d[1], d[0]]) / n
+        out[k] += off * left
+        out[k + 1] += off * left
+    return out
