@@ -56,6 +56,7 @@ __all__ = [
     "two_reflector_fix_sines",
     "pad_scans",
     "fisher_information",
+    "simulate_detections",
     "REASONS",
 ]
 
@@ -71,6 +72,7 @@ _OK, _FEW, _AMBIG, _CHI2, _PRIOR = range(5)
 #: Significance of the chi-square tests (per-detection gating and whole-fix consistency).
 _ALPHA = 1e-3
 _TWO_PI = 2.0 * math.pi
+_EYE3 = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -339,14 +341,44 @@ class Localizer:
         return self.locate_batch(np.asarray(prior, float).reshape(1, 3), r, b).fix(0)
 
     # ------------------------------------------------------------------ many scans
-    def locate_batch(self, priors: ArrayLike, ranges: ArrayLike, bearings: ArrayLike) -> FixBatch:
+    def locate_batch(self, priors: ArrayLike, ranges: ArrayLike, bearings: ArrayLike, *,
+                     chunk: int = 2048) -> FixBatch:
         """Fixes of ``S`` scans at once: ``priors (S, 3)``, ``ranges``/``bearings`` ``(S, N)`` padded
-        with NaN (see :func:`pad_scans`). Same results as :meth:`locate` scan by scan."""
+        with NaN (see :func:`pad_scans`). Same results as :meth:`locate` scan by scan (to rounding).
+
+        Scans are processed in chunks of similar length (sorted by their number of detections),
+        so padding costs little and memory stays bounded.
+        """
         prior = np.asarray(priors, float).reshape(-1, 3)
         rng = np.asarray(ranges, float)
         brg = np.asarray(bearings, float)
         if rng.ndim == 1:
             rng, brg = rng.reshape(len(prior), -1), brg.reshape(len(prior), -1)
+        if rng.shape != brg.shape or len(rng) != len(prior):
+            raise ValueError(f"priors {prior.shape}, ranges {rng.shape}, bearings {brg.shape} do not match")
+        S, N = rng.shape
+        if S <= chunk:
+            return self._locate_core(prior, rng, brg)
+        fin = np.isfinite(rng)
+        width = np.where(fin.any(1), N - np.argmax(fin[:, ::-1], 1), 0)
+        order = np.argsort(width, kind="stable")
+        parts = []
+        for s in range(0, S, chunk):
+            sel = order[s: s + chunk]
+            w = max(int(width[sel].max()), 1)
+            parts.append((sel, self._locate_core(prior[sel], rng[sel, :w], brg[sel, :w])))
+        out = {f: np.empty((S, *getattr(parts[0][1], f).shape[1:]), getattr(parts[0][1], f).dtype)
+               for f in ("ok", "pose", "cov", "std_m", "n_det", "rejected", "code", "chi2", "dof")}
+        assoc = np.full((S, N), -1, np.int64)
+        for sel, fb in parts:
+            for f, arr in out.items():
+                arr[sel] = getattr(fb, f)
+            assoc[sel, : fb.assoc.shape[1]] = fb.assoc
+        return FixBatch(out["ok"], out["pose"], out["cov"], out["std_m"], assoc, out["n_det"], out["rejected"],
+                        out["code"], out["chi2"], out["dof"])
+
+    def _locate_core(self, prior: NDArray[np.float64], rng: NDArray[np.float64],
+                     brg: NDArray[np.float64]) -> FixBatch:
         S, N = rng.shape
         with np.errstate(invalid="ignore"):
             valid = np.isfinite(rng) & np.isfinite(brg) & (rng > 0) & (rng <= self.max_range)
@@ -375,7 +407,7 @@ class Localizer:
         cvalid = valid[rows, near]
         mx, my = _to_map(prior, cpx, cpy)
         gate = np.minimum(self.position_gate + cr * self.heading_gate + 3.0 * np.sqrt(cvar), self.gate_cap)
-        cidx, cm, camb = self._associate(mx, my, gate, cvalid)
+        cidx, cm, camb, _ = self._associate(mx, my, gate, cvalid)
         cm &= ~camb
         # rigid-distance consistency vote
         dp = np.hypot(cpx[:, :, None] - cpx[:, None, :], cpy[:, :, None] - cpy[:, None, :])
@@ -400,24 +432,35 @@ class Localizer:
         w = np.where(inl & live[:, None], 1.0 / cvar, 0.0)
         cpose = _procrustes(cpx, cpy, qx, qy, w, prior)
         u_coarse = inl & live[:, None]
-        # Procrustes is already close; its information matrix bounds the fine gates
-        _, H, _ = self._gn_step(cpose, cr, _brg_of(cpx, cpy), qx, qy, u_coarse, solve=False)
-        ccov = _inv3(H, live)
-        # ---- 3. fine association of every detection with the coarse pose
-        mx, my = _to_map(cpose, px, py)
-        pvar = ccov[:, 0, 0, None] + ccov[:, 1, 1, None] + rng * rng * ccov[:, 2, 2, None]
-        pvar = np.where(np.isfinite(pvar), pvar, np.inf)
-        gate = np.minimum(5.0 * np.sqrt(meas_var + pvar) + 1e-3, self.gate_cap)
-        idx, m, amb = self._associate(mx, my, gate, valid & live[:, None])
-        m &= ~amb
-        qx, qy = self.xy[idx, 0], self.xy[idx, 1]
-        # ---- 4. Gauss-Newton with residual gating: each round drops gross outliers and the worst
-        # detection beyond the gate (at the current pose) before stepping, so one false
-        # association cannot pull the pose; a fixed number of rounds keeps it vectorised
+        # Procrustes weighs every point alike in x and y, which for near reflectors leaves the
+        # heading loose; one Gauss-Newton step gives the coarse set's own least-squares pose, and
+        # the information matrix that bounds the fine gates
+        cpose, H, _ = self._gn_step(cpose, cr, _brg_of(cpx, cpy), qx, qy, u_coarse)
+        # ---- 3. fine association of every detection, twice: with the coarse pose, then with
+        # the pose refined from that, each time gated by the pose's propagated uncertainty
         p = cpose
-        used = m.copy()
-        for gate_worst in (False, True, True):
-            p, H, _ = self._gn_step(p, rng, brg, qx, qy, used, gate_worst=gate_worst)
+        sel = valid & live[:, None]
+        cand = None
+        for rounds in ((False,), (False, True, True)):
+            pcov = _inv3(H, live)
+            mx, my = _to_map(p, px, py)
+            pvar = pcov[:, 0, 0, None] + pcov[:, 1, 1, None] + rng * rng * pcov[:, 2, 2, None]
+            pvar = np.where(np.isfinite(pvar) & (pvar >= 0), pvar, np.inf)
+            gate = np.minimum(5.0 * np.sqrt(meas_var + pvar) + 1e-3, self.gate_cap)
+            if cand is None:
+                idx, m, amb, cand = self._associate(mx, my, gate, sel)
+            else:
+                # the refined pose moves projections by far less than the first gate: the two
+                # nearest reflectors found then are still the only candidates (no second KD query)
+                idx, m, amb = self._reassociate(mx, my, gate, sel, cand)
+            m &= ~amb
+            qx, qy = self.xy[idx, 0], self.xy[idx, 1]
+            # ---- 4. Gauss-Newton with residual gating: each round drops gross outliers and the
+            # worst detection beyond the gate (at the current pose) before stepping, so one false
+            # association cannot pull the pose; a fixed number of rounds keeps it vectorised
+            used = m.copy()
+            for gate_worst in rounds:
+                p, H, _ = self._gn_step(p, rng, brg, qx, qy, used, gate_worst=gate_worst)
         # residuals at the final pose decide the chi-square test and the covariance
         _, H, z = self._gn_step(p, rng, brg, qx, qy, used, solve=False)
         nused = used.sum(1)
@@ -470,38 +513,48 @@ class Localizer:
 
     # ------------------------------------------------------------------ internals
     def _associate(self, mx: NDArray[np.float64], my: NDArray[np.float64], gate: NDArray[np.float64],
-                   valid: NDArray[np.bool_]) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
+                   valid: NDArray[np.bool_],
+                   ) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.int64]]:
         """Nearest reflector of each projected detection within its gate; one detection per
-        reflector (the nearer wins); ``amb`` marks detections with two reflectors inside the gate."""
+        reflector (the nearer wins); ``amb`` marks detections with two reflectors inside the gate.
+        Also returns the two nearest reflectors ``(S, N, 2)`` (``len(self)`` where none)."""
         S, N = mx.shape
-        idx = np.zeros((S, N), np.int64)
-        m = np.zeros((S, N), bool)
-        amb = np.zeros((S, N), bool)
+        R = len(self.xy)
+        cand = np.full((S * N, 2), R, np.int64)
+        dist = np.full((S * N, 2), np.inf)
         sel = np.flatnonzero(valid.ravel())
-        if len(sel) == 0:
-            return idx, m, amb
-        pts = np.stack([mx.ravel()[sel], my.ravel()[sel]], 1)
-        g = gate.ravel()[sel]
-        d, k = self.tree.query(pts, k=2, distance_upper_bound=float(g.max()) * (1 + 1e-9))  # type: ignore[union-attr]
-        hit = d[:, 0] <= g
-        k0 = np.where(hit, k[:, 0], 0)
-        flat_idx = idx.ravel()
-        flat_m = m.ravel()
-        flat_amb = amb.ravel()
-        flat_idx[sel] = k0
-        flat_m[sel] = hit
-        flat_amb[sel] = hit & (d[:, 1] <= g)
-        # one detection per reflector: among hits on the same reflector in one scan keep the nearest
-        hs = sel[hit]
-        if len(hs) > 1:
-            scan = hs // N
-            dist = d[hit, 0]
-            order = np.lexsort((dist, k0[hit], scan))
-            s_sorted, k_sorted = scan[order], k0[hit][order]
-            dup = np.zeros(len(order), bool)
-            dup[1:] = (s_sorted[1:] == s_sorted[:-1]) & (k_sorted[1:] == k_sorted[:-1])
-            flat_m[hs[order[dup]]] = False
-        return flat_idx.reshape(S, N), flat_m.reshape(S, N), flat_amb.reshape(S, N)
+        if len(sel):
+            pts = np.empty((len(sel), 2))
+            pts[:, 0] = mx.ravel()[sel]
+            pts[:, 1] = my.ravel()[sel]
+            g = gate.ravel()[sel]
+            d, k = self.tree.query(pts, k=2, distance_upper_bound=float(g.max()) * (1 + 1e-9))  # type: ignore[union-attr]
+            cand[sel] = k
+            dist[sel] = d
+        cand = cand.reshape(S, N, 2)
+        d0, d1 = dist[:, 0].reshape(S, N), dist[:, 1].reshape(S, N)
+        m = valid & (d0 <= gate)
+        amb = m & (d1 <= gate)
+        idx = np.where(m, cand[:, :, 0], 0)
+        return idx, _one_per_reflector(idx, m, d0), amb, cand
+
+    def _reassociate(self, mx: NDArray[np.float64], my: NDArray[np.float64], gate: NDArray[np.float64],
+                     valid: NDArray[np.bool_], cand: NDArray[np.int64],
+                     ) -> tuple[NDArray[np.int64], NDArray[np.bool_], NDArray[np.bool_]]:
+        """:meth:`_associate` restricted to the candidates found before, without a tree query."""
+        R = len(self.xy)
+        have = cand < R
+        c = np.where(have, cand, 0)
+        dx = self.xy[c, 0] - mx[:, :, None]
+        dy = self.xy[c, 1] - my[:, :, None]
+        d = np.where(have, np.hypot(dx, dy), np.inf)
+        second = d[:, :, 1] < d[:, :, 0]
+        d0 = np.where(second, d[:, :, 1], d[:, :, 0])
+        d1 = np.where(second, d[:, :, 0], d[:, :, 1])
+        m = valid & (d0 <= gate)
+        amb = m & (d1 <= gate)
+        idx = np.where(m, np.where(second, c[:, :, 1], c[:, :, 0]), 0)
+        return idx, _one_per_reflector(idx, m, d0), amb
 
     def _gn_step(self, p: NDArray[np.float64], rng: NDArray[np.float64], brg: NDArray[np.float64],
                  qx: NDArray[np.float64], qy: NDArray[np.float64], used: NDArray[np.bool_],
@@ -569,6 +622,24 @@ class Localizer:
         return FixBatch(ok, pose, cov, std, assoc, n_det, rejected.astype(np.int64), code, chi2, dof)
 
 
+def _one_per_reflector(idx: NDArray[np.int64], m: NDArray[np.bool_], dist: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """``m`` without the farther detections of a reflector claimed twice in one scan."""
+    S, N = idx.shape
+    key = np.where(m, idx, -1 - np.arange(N))  # unmatched detections never collide
+    srt = np.sort(key, axis=1)
+    rows = np.flatnonzero((srt[:, 1:] == srt[:, :-1]).any(1)) if N > 1 else np.zeros(0, np.int64)
+    if len(rows) == 0:
+        return m
+    m = m.copy()
+    for r in rows:  # rare: only scans where two detections claim one reflector
+        hits = np.flatnonzero(m[r])
+        order = hits[np.lexsort((dist[r, hits], idx[r, hits]))]
+        dup = np.zeros(len(order), bool)
+        dup[1:] = idx[r, order[1:]] == idx[r, order[:-1]]
+        m[r, order[dup]] = False
+    return m
+
+
 def _to_map(pose: NDArray[np.float64], px: NDArray[np.float64],
             py: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     c, s = np.cos(pose[:, 2])[:, None], np.sin(pose[:, 2])[:, None]
@@ -602,6 +673,12 @@ def _procrustes(px: NDArray[np.float64], py: NDArray[np.float64], qx: NDArray[np
 def _inv3(H: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.float64]:
     """Inverses of symmetric 3x3 matrices by the adjugate (vectorised; NaN where not ``ok`` or
     singular) - much cheaper than a batched LAPACK call for the tiny sizes here."""
+    if len(H) <= 16:  # few matrices: one LAPACK call beats two dozen tiny numpy operations
+        det = np.linalg.det(H)
+        scale = np.abs(H[:, 0, 0] * H[:, 1, 1] * H[:, 2, 2]) + 1e-300
+        good = ok & np.isfinite(det) & (np.abs(det) > 1e-12 * scale)
+        inv = np.linalg.inv(np.where(good[:, None, None], H, _EYE3))
+        return np.where(good[:, None, None], inv, np.nan)
     a, b, c = H[:, 0, 0], H[:, 0, 1], H[:, 0, 2]
     d, e, f = H[:, 1, 1], H[:, 1, 2], H[:, 2, 2]
     A = d * f - e * e
@@ -620,3 +697,36 @@ def _inv3(H: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.float64]:
     out[:, 1, 2] = out[:, 2, 1] = (b * c - a * e) * inv_det
     out[:, 2, 2] = (a * d - b * b) * inv_det
     return out
+
+
+def simulate_detections(reflectors_xy: ArrayLike, pose: ArrayLike, rng: np.random.Generator, *,
+                        range_std_m: float, bearing_std_rad: float, max_range_m: float = 30.0,
+                        min_range_m: float = 0.1, miss_prob: float = 0.0, n_false: int = 0,
+                        visible: NDArray[np.bool_] | None = None,
+                        ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+    """Synthetic detections of ``reflectors_xy`` from a known lidar ``pose``, for tests and benchmarks.
+
+    Reflectors within range (and ``visible``, when given: e.g. a line-of-sight mask) are detected
+    with probability ``1 - miss_prob``, with Gaussian range and bearing noise; ``n_false`` false
+    returns are added at uniform ranges in ``[min_range, max_range]`` and uniform bearings.
+    Returns ``(ranges, bearings, truth)`` where ``truth`` is the reflector index of each
+    detection, or -1 for a false return; detections come in random order.
+    """
+    xy = np.asarray(reflectors_xy, float).reshape(-1, 2)
+    p = np.asarray(pose, float)
+    d = xy - p[:2]
+    r = np.hypot(d[:, 0], d[:, 1])
+    keep = (r >= min_range_m) & (r <= max_range_m)
+    if visible is not None:
+        keep &= visible
+    keep &= rng.random(len(xy)) >= miss_prob
+    idx = np.flatnonzero(keep)
+    rr = r[idx] + rng.normal(0.0, range_std_m, len(idx))
+    bb = np.arctan2(d[idx, 1], d[idx, 0]) - p[2] + rng.normal(0.0, bearing_std_rad, len(idx))
+    fr = rng.uniform(min_range_m, max_range_m, n_false)
+    fb = rng.uniform(-math.pi, math.pi, n_false)
+    ranges = np.concatenate([rr, fr])
+    bearings = _wrap(np.concatenate([bb, fb]))
+    truth = np.concatenate([idx, np.full(n_false, -1)]).astype(np.int64)
+    order = rng.permutation(len(ranges))
+    return ranges[order], bearings[order], truth[order]

@@ -1,0 +1,257 @@
+"""Position fixes: accuracy against the Cramér-Rao bound, real-bag reflector distance, speed.
+
+Three figures (the issue's "done when"):
+
+1. **Least-squares RMS position error / CRLB** on simulated scans of the distribution-centre
+   layout (15,000+ reflectors) with known truth: lidar on the road centre lines, reflectors
+   visible within range and line of sight (shelves block; a reflector hides the ones behind it
+   within its angular size), range and bearing noise from the map's lidar section, 10 % of the
+   reflectors missed, two false returns per scan, priors off by ~5 cm and 0.5 deg. The bound is
+   ``sqrt(mean trace(P_xy))`` with ``P`` the inverse Fisher information at the true pose from the
+   reflectors actually detected, the same measurement model. The paper's two-reflector fix is
+   measured beside it on the same scans.
+2. **Real bags** (``../shared/data/bags`` when present): the reflector-centre distance from
+   ``scan`` (radius 45 mm, the README's 90 mm diameter), median over frames, against the
+   hand-measured distance in the file name.
+3. **Speed**: scans per second of ``Localizer.locate_batch`` (the vectorised path ``locate``
+   uses), of one-scan ``Localizer.locate`` calls, and of the whole ``reflectorcli locate``
+   command on a large SCANS.json (startup and JSON included).
+
+Run: .venv/bin/python benchmarks/bench_localize.py [--poses 400] [--draws 30] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import shapely
+
+from reflectorcli.layout import generate_layout, write_layout
+from reflectorcli.localize import Localizer, fisher_information, simulate_detections, two_reflector_fix
+from reflectorcli.topology import load_map
+
+ROOT = Path(__file__).resolve().parent.parent
+BAGS = ROOT.parent / "shared" / "data" / "bags"
+MAP = ROOT / "maps" / "distribution-centre.yaml"
+
+
+def visible_mask(topo, lay, pose, obstacles_tree, max_range: float) -> np.ndarray:
+    """Reflectors in range, in line of sight past the obstacles, not hidden behind a nearer reflector."""
+    d = lay.xy - pose[:2]
+    r = np.hypot(d[:, 0], d[:, 1])
+    cand = np.flatnonzero((r <= max_range) & (r > 0.2))
+    lines = shapely.linestrings(np.stack([np.broadcast_to(pose[:2], (len(cand), 2)), lay.xy[cand]], 1))
+    hit_line, _ = obstacles_tree.query(lines, predicate="crosses")
+    blocked = np.zeros(len(cand), bool)
+    blocked[hit_line] = True
+    hit_line, _ = obstacles_tree.query(lines, predicate="contains")
+    blocked[hit_line] = True
+    cand = cand[~blocked]
+    cand = cand[np.argsort(r[cand])]
+    rho = lay.diameter / 2
+    bear = np.arctan2(d[cand, 1], d[cand, 0])
+    kept: list[int] = []
+    kb: list[float] = []
+    kr: list[float] = []
+    for k, i in enumerate(cand):  # benchmark set-up only: a few dozen candidates per pose
+        if kb:
+            db = np.abs((np.asarray(kb) - bear[k] + math.pi) % (2 * math.pi) - math.pi)
+            if np.any(db < rho / np.asarray(kr) + rho / r[i]):
+                continue
+        kept.append(int(i))
+        kb.append(float(bear[k]))
+        kr.append(float(r[i]))
+    mask = np.zeros(len(lay.xy), bool)
+    mask[kept] = True
+    return mask
+
+
+def road_poses(topo, rng: np.random.Generator, n: int) -> np.ndarray:
+    segs = list(topo.segments)
+    lengths = np.array([s.length for s in segs])
+    pick = rng.choice(len(segs), n, p=lengths / lengths.sum())
+    out = np.empty((n, 3))
+    for k, si in enumerate(pick):
+        s = segs[si]
+        ux, uy = s.direction
+        u = rng.uniform(0, s.length)
+        sign = 1 if rng.random() < 0.5 else -1
+        ax, ay = s.a
+        lat = rng.normal(0, 0.05)
+        out[k] = (ax + u * ux - lat * uy, ay + u * uy + lat * ux,
+                  math.atan2(sign * uy, sign * ux) + rng.normal(0, math.radians(1)))
+    return out
+
+
+def paper_pair(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> tuple[int, int] | None:
+    ahead = (a >= 0) & (np.abs(b) < math.pi / 2)
+    left = np.flatnonzero(ahead & (b > 0))
+    right = np.flatnonzero(ahead & (b < 0))
+    if len(left) == 0 or len(right) == 0:
+        return None
+    return int(left[np.argmin(r[left])]), int(right[np.argmin(r[right])])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--poses", type=int, default=400)
+    ap.add_argument("--draws", type=int, default=30, help="noise draws per pose")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seed", type=int, default=2024)
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+
+    topo = load_map(MAP)
+    lay = generate_layout(topo)
+    li = topo.lidar
+    sr, sb = li.range_noise, li.bearing_noise
+    loc = Localizer.from_layout(lay, li)
+    print(f"layout {MAP.name}: {len(lay):,} reflectors; lidar range noise {sr * 1e3:g} mm, "
+          f"bearing noise {math.degrees(sb):g} deg, max range {li.max_range:g} m")
+
+    # ------------------------------------------------------------------ simulated scans
+    obstacles = shapely.STRtree([o.polygon for o in topo.obstacles])
+    poses = road_poses(topo, rng, args.poses)
+    masks = [visible_mask(topo, lay, p, obstacles, li.max_range) for p in poses]
+    truth, priors, scans, truths = [], [], [], []
+    for p, m in zip(poses, masks):
+        for _ in range(args.draws):
+            r, b, t = simulate_detections(lay.xy, p, rng, range_std_m=sr, bearing_std_rad=sb, max_range_m=li.max_range,
+                                          miss_prob=0.1, n_false=2, visible=m)
+            truth.append(p)
+            priors.append(p + np.r_[rng.normal(0, 0.05, 2), rng.normal(0, math.radians(0.5))])
+            scans.append((r, b))
+            truths.append(t)
+    truth_a = np.array(truth)
+    prior_a = np.array(priors)
+    n = max(len(r) for r, _ in scans)
+    R = np.full((len(scans), n), np.nan)
+    B = np.full((len(scans), n), np.nan)
+    for k, (r, b) in enumerate(scans):
+        R[k, : len(r)] = r
+        B[k, : len(b)] = b
+    counts = np.array([len(r) for r, _ in scans])
+    print(f"simulated {len(scans):,} scans ({args.poses} poses x {args.draws} draws): detections per scan "
+          f"median {int(np.median(counts))}, max {counts.max()} (incl. 2 false returns), 10 % missed")
+
+    fb = loc.locate_batch(prior_a, R, B)
+    ok = fb.ok
+    err = np.hypot(fb.pose[:, 0] - truth_a[:, 0], fb.pose[:, 1] - truth_a[:, 1])
+    crlb_tr = np.empty(len(scans))
+    wrong_assoc = 0
+    false_used = 0
+    paper_err = []
+    for k in range(len(scans)):
+        t = truths[k]
+        det = t[t >= 0]
+        if len(det) >= 2:
+            P = np.linalg.inv(fisher_information(truth_a[k], lay.xy[det], sr, sb))
+            crlb_tr[k] = P[0, 0] + P[1, 1]
+        else:
+            crlb_tr[k] = np.nan
+        a = fb.assoc[k, : counts[k]]
+        used = a >= 0
+        false_used += int(np.sum(used & (t < 0)))
+        wrong_assoc += int(np.sum(used & (t >= 0) & (a != t)))
+        # the paper's fix from the left/right reflectors nearest ahead (true association)
+        r, b = scans[k]
+        pair = paper_pair(t, b, r)
+        if pair is not None:
+            i, j = pair
+            x, y, _ = two_reflector_fix(lay.xy[t[i]], lay.xy[t[j]], r[i], b[i], r[j], b[j])
+            paper_err.append(math.hypot(x - truth_a[k, 0], y - truth_a[k, 1]))
+    sel = ok & np.isfinite(crlb_tr)
+    rms = math.sqrt(float(np.mean(err[sel] ** 2)))
+    bound = math.sqrt(float(np.mean(crlb_tr[sel])))
+    paper = np.asarray(paper_err)
+    print("\n== 1. accuracy (simulated, known truth)")
+    print(f"least squares : {ok.mean() * 100:.2f} % fixed; RMS position error {rms * 1e3:.3f} mm; "
+          f"CRLB {bound * 1e3:.3f} mm; ratio {rms / bound:.3f}  (target <= 1.1)")
+    reasons = {}
+    for c in fb.code[~ok]:
+        reasons[int(c)] = reasons.get(int(c), 0) + 1
+    from reflectorcli.localize import REASONS
+
+    print("  refused: " + (", ".join(f"{n} {REASONS[c]}" for c, n in sorted(reasons.items())) or "none"))
+    print(f"  false returns used: {false_used}; wrong associations used: {wrong_assoc}; "
+          f"false returns rejected: {int((fb.rejected[ok]).sum()):,}")
+    if len(paper):
+        print(f"paper 2-refl. : RMS position error {math.sqrt(np.mean(paper ** 2)) * 1e3:.3f} mm, "
+              f"median {np.median(paper) * 1e3:.3f} mm, p95 {np.percentile(paper, 95) * 1e3:.3f} mm "
+              f"({len(paper):,} scans with a left and right reflector ahead); "
+              f"{math.sqrt(np.mean(paper ** 2)) / rms:.1f}x the least-squares error")
+
+    # ------------------------------------------------------------------ real bags
+    print("\n== 2. real bags (reflector-centre distance, median over frames)")
+    if BAGS.is_dir():
+        from reflectorcli.scanlog import read_log, scan_log
+
+        worst = 0.0
+        for bag in sorted(BAGS.glob("*.bag")):
+            m = re.search(r"(\d+)\.bag$", bag.name)
+            if not m:
+                continue
+            want = int(m.group(1)) / 1000
+            res = scan_log(read_log(bag), radius=0.045)
+            best = [d.ranges[int(np.argmax(d.hits))] for d in res.detections if len(d)]
+            got = float(np.median(best)) if best else math.nan
+            worst = max(worst, abs(got - want))
+            print(f"{bag.name:<18} measured {want:.3f} m  scan {got:.4f} m  error {(got - want) * 1e3:+.1f} mm  "
+                  f"({len(best)}/{len(res.frames)} frames, threshold {res.threshold:g}: {res.threshold_method})")
+        print(f"largest |error| {worst * 1e3:.1f} mm  (target <= 5 mm)")
+    else:
+        print(f"skipped: {BAGS} not found")
+
+    # ------------------------------------------------------------------ speed
+    print(f"\n== 3. speed (one process, median of {args.repeats}; 2-core shared machine)")
+    times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        loc.locate_batch(prior_a, R, B)
+        times.append(time.perf_counter() - t0)
+    tb = statistics.median(times)
+    print(f"locate_batch : {len(scans) / tb:,.0f} scans/s ({tb / len(scans) * 1e6:.1f} us/scan, "
+          f"{len(scans):,} scans, {len(lay):,} reflectors)")
+    m1 = min(2000, len(scans))
+    times = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        for k in range(m1):
+            loc.locate(prior_a[k], scans[k][0], scans[k][1])
+        times.append(time.perf_counter() - t0)
+    t1 = statistics.median(times)
+    print(f"locate (1 scan per call): {m1 / t1:,.0f} scans/s ({t1 / m1 * 1e6:.0f} us/call)")
+    with tempfile.TemporaryDirectory() as tmp:
+        lay_path = Path(tmp) / "dc.layout.yaml"
+        write_layout(lay, lay_path)
+        scans_path = Path(tmp) / "scans.json"
+        doc = {"scans": [{"prior": [round(p[0], 4), round(p[1], 4), round(math.degrees(p[2]), 3)],
+                          "detections": [[round(float(a), 4), round(math.degrees(float(c)), 4)] for a, c in zip(r, b)]}
+                         for p, (r, b) in zip(prior_a, scans)]}
+        scans_path.write_text(json.dumps(doc))
+        exe = [sys.executable, "-m", "reflectorcli", "locate", str(lay_path), str(scans_path), "--json"]
+        if not (ROOT / "reflectorcli" / "__main__.py").exists():
+            exe = [str(Path(sys.executable).parent / "reflectorcli"), *exe[3:]]
+        times = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            proc = subprocess.run(exe, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            times.append(time.perf_counter() - t0)
+        tc = statistics.median(times)
+        nfix = len(json.loads(proc.stdout)["fixes"]) if proc.stdout else 0
+        print(f"reflectorcli locate --json: {len(scans) / tc:,.0f} scans/s end to end "
+              f"({tc:.2f} s for {nfix:,} scans incl. startup, layout and JSON; exit {proc.returncode})")
+
+
+if __name__ == "__main__":
+    main()
