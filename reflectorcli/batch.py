@@ -168,6 +168,9 @@ class SerialExecutor:
         self.close()
 
 
+#: Modules a fork server imports before it forks pool workers.
+_PRELOAD = ("reflectorcli.batch", "reflectorcli.tuning", "reflectorcli.sim")
+
 # The payload a pool worker received at start-up (set by _init_worker in the worker process).
 _WORKER_PAYLOAD: Any = None
 
@@ -212,10 +215,15 @@ class PoolExecutor:
         self._payload: Any = None
 
     def _context(self) -> multiprocessing.context.BaseContext:
-        method = "fork" if threading.active_count() == 1 and os.name == "posix" else None
-        if method is None:
-            method = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
-        return multiprocessing.get_context(method)
+        if threading.active_count() == 1 and "fork" in multiprocessing.get_all_start_methods():
+            return multiprocessing.get_context("fork")
+        if "forkserver" in multiprocessing.get_all_start_methods():
+            ctx = multiprocessing.get_context("forkserver")
+            # the server imports the simulator once and forks every worker from it; the default
+            # (preloading __main__) would import whatever program runs us, in every server
+            ctx.set_forkserver_preload(list(_PRELOAD))
+            return ctx
+        return multiprocessing.get_context("spawn")
 
     def _new_pool(self, payload: Any, workers: int) -> ProcessPoolExecutor:
         return ProcessPoolExecutor(max_workers=workers, mp_context=self._context(),
@@ -331,13 +339,14 @@ class DaskExecutor:
     name = "dask"
 
     def __init__(self, address: str, *, timeout_s: float = 10.0) -> None:
+        if not address or ("://" not in address and ":" not in address):
+            raise UsageError(f"scheduler address '{address}' is not of the form tcp://HOST:PORT")
+        _probe_tcp(address, timeout_s)
         try:
             from dask.distributed import Client
         except ImportError:  # pragma: no cover - dask is a dependency
             raise UsageError("--scheduler needs dask.distributed, which is not installed",
                              hint="pip install 'dask[distributed]'") from None
-        if not address or ("://" not in address and ":" not in address):
-            raise UsageError(f"scheduler address '{address}' is not of the form tcp://HOST:PORT")
         try:
             self._client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
         except (OSError, TimeoutError, ValueError) as exc:
@@ -359,7 +368,7 @@ class DaskExecutor:
         futures = [self._client.submit(fn, remote, t, pure=False) for t in tasks]
         position = {f.key: k for k, f in enumerate(futures)}
         try:
-            for f in as_completed(futures):
+            for f in as_completed(futures, loop=self._client.loop):
                 k = position[f.key]
                 try:
                     value = f.result()
@@ -382,6 +391,29 @@ class DaskExecutor:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _probe_tcp(address: str, timeout_s: float) -> None:
+    """Fail at once when nothing listens at a tcp:// address (Dask itself retries until its
+    timeout, which makes a typo in the port cost seconds)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not address.startswith("tcp://"):
+        return
+    try:
+        parts = urlsplit(address)
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = None, None
+    if not host or port is None:
+        raise UsageError(f"scheduler address '{address}' is not of the form tcp://HOST:PORT")
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise UsageError(f"cannot connect to the Dask scheduler at {address}: {exc.strerror or exc}",
+                         hint="start one with 'dask scheduler' and 'dask worker ADDRESS', or drop --scheduler") from None
 
 
 def make_executor(workers: int | None = None, scheduler: str | None = None) -> SerialExecutor | PoolExecutor | DaskExecutor:

@@ -202,3 +202,186 @@ def test_bad_worker_count():
         make_executor(0)
     with pytest.raises(UsageError):
         PoolExecutor(0)
+
+
+# ------------------------------------------------------------------------- the real simulator
+
+FINE_MAP = ROOT / "maps" / "fine-0.5m.yaml"
+
+
+def short_mission_text(extra: str = "") -> str:
+    """A 6 m mission with one turn on the fine grid (a run takes well under 0.1 s)."""
+    return f"""\
+name: short
+map: {FINE_MAP.as_posix()}
+seed: 5
+start: {{case: charger, node: CHG1}}
+goals: [n_4_4]
+vehicle: {{speed_mps: 0.8, slow_speed_mps: 0.25, wheel_radius_mismatch: 0.01, heading_bias_deg_per_m: 0.5}}
+sensors: {{miss_prob: 0.05}}
+control:
+  scheme: pid
+  pid: {{kp: 0.5, ki: 0.0, kd: 0.0}}
+batch:
+  randomize:
+    vehicle.wheel_radius_mismatch: [0.0, 0.02]
+    disturbance.sunlight_scale: [0.0, 2.0]
+{extra}"""
+
+
+@pytest.fixture(scope="module")
+def short_mission(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("missions") / "short.yaml"
+    path.write_text(short_mission_text(), encoding="utf-8")
+    return path
+
+
+def _stable(stats: dict) -> dict:
+    return {k: v for k, v in stats.items() if k not in ("wall_time_s", "executor", "workers")}
+
+
+def test_batch_statistics_equal_across_worker_counts(short_mission, tmp_path, cli):
+    one = cli("batch", short_mission, "--runs", "6", "--workers", "1", "--json", "-o", tmp_path / "one.csv")
+    two = cli("batch", short_mission, "--runs", "6", "--workers", "2", "--json", "-o", tmp_path / "two.csv")
+    assert one.exit_code in (0, 1), one.stderr
+    assert two.exit_code == one.exit_code, two.stderr
+    a, b = one.json(), two.json()
+    for key in ("runs", "ok", "failed", "cross_track_rms_m", "position_rms_m", "mismatch_events", "wall_time_s"):
+        assert key in a
+    assert a["runs"] == 6 and a["ok"] + a["failed"] == 6
+    assert a["seeds"] == [5, 10]
+    assert _stable(a) == _stable(b)
+    assert (tmp_path / "one.csv").read_bytes() == (tmp_path / "two.csv").read_bytes()
+    rows = list(csv.DictReader((tmp_path / "one.csv").open()))
+    assert [int(r["seed"]) for r in rows] == list(range(5, 11))
+    # the randomised levels differ per run and stay in their ranges
+    mism = [float(r["vehicle.wheel_radius_mismatch"]) for r in rows]
+    assert len(set(mism)) == 6 and all(0 <= v <= 0.02 for v in mism)
+    # statistics are those of the rows
+    rms = [float(r["tracking.cross_track_rms_m"]) for r in rows]
+    assert a["cross_track_rms_m"]["max"] == max(rms)
+    assert a["cross_track_rms_m"]["p50"] == pytest.approx(float(np.median(rms)))
+
+
+def test_batch_table_and_plot(short_mission, tmp_path, cli):
+    res = cli("batch", short_mission, "--runs", "3", "--workers", "1", "--plot", tmp_path / "h.svg")
+    assert res.exit_code in (0, 1), res.stderr
+    assert "cross-track RMS" in res.stdout and "success" in res.stdout
+    assert (tmp_path / "h.svg").read_text().startswith("<?xml")
+
+
+def test_study_sweeps_one_level(short_mission, tmp_path, cli):
+    res = cli("batch", short_mission, "--study", "mechanical", "--levels", "0,0.03", "--runs", "2",
+              "--workers", "2", "--json", "--plot", tmp_path / "s.png", "-o", tmp_path / "s.csv")
+    assert res.exit_code == 0, res.stderr
+    data = res.json()
+    study = data["study"]
+    assert study["parameter"] == "vehicle.wheel_radius_mismatch"
+    assert [lv["level"] for lv in study["levels"]] == [0.0, 0.03]
+    assert [lv["runs"] for lv in study["levels"]] == [2, 2]
+    assert data["runs"] == 4
+    # the same seeds at every level (common random numbers), the level replaces the random draw
+    rows = list(csv.DictReader((tmp_path / "s.csv").open()))
+    assert [(int(r["seed"]), float(r["vehicle.wheel_radius_mismatch"])) for r in rows] == [
+        (5, 0.0), (6, 0.0), (5, 0.03), (6, 0.03)]
+    # more mechanical error, more cross-track error
+    xt = [lv["cross_track_rms_m"]["p50"] for lv in study["levels"]]
+    assert xt[1] > xt[0]
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+    table = cli("batch", short_mission, "--study", "sunlight", "--levels", "0,3", "--runs", "1", "--workers", "1")
+    assert table.exit_code == 0 and "Study 'sunlight'" in table.stdout
+
+
+def test_a_raising_run_is_reported_not_fatal(short_mission, tmp_path, cli, monkeypatch):
+    import reflectorcli.sim as sim
+
+    real = sim.simulate
+
+    def flaky(mission, *, seed=None, **kw):
+        if seed == 7:
+            raise FloatingPointError("solver blew up")
+        return real(mission, seed=seed, **kw)
+
+    monkeypatch.setattr(sim, "simulate", flaky)
+    res = cli("batch", short_mission, "--runs", "4", "--workers", "1", "--json", "-o", tmp_path / "r.csv")
+    assert res.exit_code == 1
+    data = res.json()
+    assert data["runs"] == 4
+    assert data["errors"] == [{"index": 2, "seed": 7, "error": "FloatingPointError: solver blew up"}]
+    assert "seed 7" in res.stderr
+    rows = list(csv.DictReader((tmp_path / "r.csv").open()))
+    assert len(rows) == 4 and rows[2]["error"] == "FloatingPointError: solver blew up" and rows[2]["ok"] == "false"
+    assert rows[3]["tracking.cross_track_rms_m"] != ""
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["-o", "{tmp}/afile/runs.csv"], "cannot write"),
+    (["-o", "{tmp}"], "is a directory"),
+    (["--plot", "{tmp}/h.gif"], "unknown picture format"),
+    (["--study", "sunlite"], "did you mean 'sunlight'"),
+    (["--levels", "1,2"], "--levels needs --study"),
+    (["--study", "mechanical", "--levels", "0,x"], "comma-separated"),
+    (["--study", "mechanical", "--levels", "0,0.5"], "vehicle.wheel_radius_mismatch"),
+    (["--scheme", "fuzzy"], "unknown scheme"),
+    (["--runs", "0"], "--runs"),
+    (["--workers", "0"], "--workers"),
+])
+def test_bad_usage_exits_2_before_any_work(short_mission, tmp_path, cli, args, needle):
+    (tmp_path / "afile").write_text("x")
+    args = [a.replace("{tmp}", str(tmp_path)) for a in args]
+    res = cli("batch", short_mission, "--runs", "2", "--workers", "1", *args) if "--runs" not in args else \
+        cli("batch", short_mission, "--workers", "1", *args)
+    assert res.exit_code == 2, (res.stdout, res.stderr)
+    assert needle in res.stderr
+    assert "Traceback" not in res.stderr
+    assert not list(tmp_path.glob("**/.*.partial"))
+
+
+def test_bad_randomize_range_is_located(tmp_path, cli):
+    path = tmp_path / "m.yaml"
+    path.write_text(short_mission_text().replace("[0.0, 0.02]", "[0.0, 0.5]"), encoding="utf-8")
+    res = cli("batch", path, "--runs", "2", "--workers", "1")
+    assert res.exit_code == 2
+    assert f"{path}:" in res.stderr and "wheel_radius_mismatch" in res.stderr
+
+
+def test_unreachable_scheduler_exits_2(short_mission, cli):
+    t0 = time.perf_counter()
+    res = cli("batch", short_mission, "--runs", "2", "--scheduler", "tcp://127.0.0.1:9")
+    assert res.exit_code == 2
+    assert "cannot connect to the Dask scheduler" in res.stderr
+    assert time.perf_counter() - t0 < 30
+
+
+def _cli_process(*args: str | Path) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", "from reflectorcli.cli import main; main()", *map(str, args)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+
+
+def _wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, timeout: float = 40.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if path.exists() and path.read_text().count("\n") >= rows + 1:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"finished before the interrupt: {proc.communicate()}")
+        time.sleep(0.05)
+    proc.kill()
+    raise AssertionError("no rows appeared")
+
+
+def test_ctrl_c_keeps_finished_runs_and_exits_130(short_mission, tmp_path):
+    out = tmp_path / "runs.csv"
+    proc = _cli_process("batch", short_mission, "--runs", "2000", "--workers", "2", "-o", out)
+    _wait_for_rows(tmp_path / ".runs.csv.partial", 3, proc)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == 130, stderr
+    assert "interrupted" in stderr and "Traceback" not in stderr
+    rows = list(csv.DictReader(out.open()))
+    assert 3 <= len(rows) < 2000
+    # the kept runs are complete rows, in run order
+    assert [int(r["index"]) for r in rows] == sorted(int(r["index"]) for r in rows)
+    assert all(r["tracking.cross_track_rms_m"] for r in rows)
+    assert not (tmp_path / ".runs.csv.partial").exists()
+    assert "interrupted" in stdout  # the summary of the finished runs is still printed
