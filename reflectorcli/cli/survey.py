@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import EXIT_FAIL, app, check_writable, emit_json, handled, out
+from .common import EXIT_FAIL, app, check_writable, emit_json, err, handled, out
 
 
 @app.command("survey")
@@ -92,6 +92,10 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out) -> Non
     for fmt in wanted:
         check_writable(output_dir / survey_file_name(plan.map_name, fmt), f"{fmt} sheet")
     sp = survey_plan(topo, plan, zone_size=(float(zone_m[0]), float(zone_m[1])))
+    if len(sp) and len(sp.refs) < 2:
+        err.print(f"[yellow]warning:[/yellow] the map has {len(sp.refs)} reference point(s) (map `references` and "
+                  "named nodes): tie distances on the sheets are blank where there is none to measure from; "
+                  "add surveyed marks under `references:` in the map")
     written = write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
     if json_out:
         emit_json({

@@ -17,8 +17,8 @@ Walking order
     surveyed reflectors) goes to the nearest road.
 
 Zones
-    The sheet is cut into tiles of ``zone_size`` metres (default 24 m x 16 m, which prints at
-    about 1:90 across an A4 landscape page) anchored at the whole-metre corner south-west of the
+    The sheet is cut into tiles of ``zone_size`` metres (default 24 m x 16 m: with its margin a
+    zone's drawing is about 26 m wide, 260 mm at 1:100, an A4 landscape page) anchored at the whole-metre corner south-west of the
     reflectors. Tiles are named like a map grid: a column letter from the west (A, B, ...,
     Z, AA, ...) and a row number from the south (1, 2, ...), e.g. ``B3``. Tiles without a
     reflector are left out; zones are listed in the order the walk first enters them.
