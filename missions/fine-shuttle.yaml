@@ -17,7 +17,7 @@ sensors:
   miss_prob: 0.05
 control:
   scheme: auto
-  pid: {kp: 2.0, ki: 0.2, kd: 2.0, unit_deflection_deg_per_m: 10, max_deflection_deg: 15}
+  pid: {kp: 4.0, ki: 0.05, kd: 5.0, unit_deflection_deg_per_m: 10, max_deflection_deg: 15}
 localization:
   mismatch_threshold_m: 0.05
 sim:

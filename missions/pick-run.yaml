@@ -21,7 +21,7 @@ sensors:
 control:
   scheme: auto
   limit: {gain_deg_per_m: 10, deadband_m: 0.03}
-  pid: {kp: 2.0, ki: 0.2, kd: 2.0, unit_deflection_deg_per_m: 10, max_deflection_deg: 15}   # used with --scheme pid
+  pid: {kp: 4.0, ki: 0.05, kd: 5.0, unit_deflection_deg_per_m: 10, max_deflection_deg: 15}   # used with --scheme pid
 localization:
   mismatch_threshold_m: 0.05
 sim:

@@ -414,9 +414,11 @@ class LimitSpec(Strict_):
 
 
 class PidSpec(Strict_):
-    kp: _bounded(0, 1000) = 1.0  # type: ignore[valid-type]
-    ki: _bounded(0, 1000) = 0.0  # type: ignore[valid-type]
-    kd: _bounded(0, 1000) = 0.0  # type: ignore[valid-type]
+    """Gains of the discrete PID (per scan); defaults tuned on the example missions."""
+
+    kp: _bounded(0, 1000) = 4.0  # type: ignore[valid-type]
+    ki: _bounded(0, 1000) = 0.05  # type: ignore[valid-type]
+    kd: _bounded(0, 1000) = 5.0  # type: ignore[valid-type]
     unit_deflection_deg_per_m: _bounded(0, 1000, lo_open=True) = 10.0  # type: ignore[valid-type]
     max_deflection_deg: _bounded(0, 90, lo_open=True) = 15.0  # type: ignore[valid-type]
 

@@ -207,8 +207,43 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
     if "roads" in marked.data and "grid" in marked.data and "goals" not in marked.data:
         raise InputError.single(marked.file, "this is a map file, not a mission file", path="<file>",
                                 hint="a mission names its map with 'map: ../maps/FILE.yaml' and lists goals")
-    spec = validate(MissionFile, marked)
+    try:
+        spec = validate(MissionFile, marked)
+    except InputError as schema_error:
+        # report unknown start and goal nodes too, when the map itself can be read: all at once
+        more = _node_issues_of_raw(marked, Path(path))
+        if more:
+            raise InputError([*schema_error.issues, *more]) from None
+        raise
     return _build(spec, Path(path), marked, None, None)
+
+
+def _node_issues_of_raw(marked: Marked, path: Path) -> list[Issue]:
+    data = marked.data
+    ref = data.get("map")
+    if not isinstance(ref, str) or not ref:
+        return []
+    map_path = _resolve(path, ref)
+    if not map_path.is_file():
+        return [marked.issue(("map",), f"map file '{ref}' does not exist (looked for {map_path})",
+                             "the map path is relative to the mission file")]
+    try:
+        topo = load_map(map_path)
+    except InputError:
+        return []  # the map's own errors come when the mission is fixed; one file at a time
+    issues: list[Issue] = []
+    start = data.get("start")
+    node = start.get("node") if isinstance(start, dict) else None
+    if isinstance(node, str) and node not in topo.node_index:
+        issues.append(marked.issue(("start", "node"), f"unknown node '{node}' in map '{topo.name}'",
+                                   _node_hint(node, topo, None)))
+    goals = data.get("goals")
+    if isinstance(goals, list):
+        for gi, goal in enumerate(goals):
+            if isinstance(goal, str) and goal not in topo.node_index:
+                issues.append(marked.issue(("goals", gi), f"unknown node '{goal}' in map '{topo.name}'",
+                                           _node_hint(goal, topo, None)))
+    return issues
 
 
 def _resolve(base: Path, ref: str) -> Path:
@@ -309,7 +344,7 @@ def _time_limit(mission: Mission) -> float:
     return time_limit(mission)
 
 
-def _node_hint(name: str, topo: Topology, layout: Layout) -> str:
+def _node_hint(name: str, topo: Topology, layout: Layout | None) -> str:
     named = [n.id for n in topo.nodes if n.id != n.lattice_id]
     guess = did_you_mean(name, named) or did_you_mean(name, list(topo.node_index))
     if guess:
