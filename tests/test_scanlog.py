@@ -1,0 +1,319 @@
+"""Lidar logs (ROS 1/2 bags written here, CSV), reflector extraction, SCANS.json loading."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SHARED_DATA
+
+from reflectorcli.errors import InputError
+from reflectorcli.scanlog import (
+    LaserFrame,
+    choose_threshold,
+    extract_reflectors,
+    fit_cylinder,
+    kittler_illingworth,
+    load_scans,
+    read_csv,
+    read_log,
+    scan_log,
+)
+
+RADIUS = 0.045
+INC = math.radians(0.25)
+ANGLES = -math.radians(135) + INC * np.arange(1081)
+
+
+def synth_frame(centres, *, radius=RADIUS, wall=4.0, rng=None, noise=0.0, bright=9000.0, dim=600.0):
+    """A 270-degree scan of cylinders at ``centres`` (x, y in the lidar frame) in a round room."""
+    ranges = np.full(len(ANGLES), wall)
+    inten = np.full(len(ANGLES), dim)
+    ux, uy = np.cos(ANGLES), np.sin(ANGLES)
+    for cx, cy in centres:
+        # ray-circle intersection: t^2 - 2 t (u.c) + |c|^2 - R^2 = 0, nearest root
+        uc = ux * cx + uy * cy
+        disc = uc**2 - (cx * cx + cy * cy - radius**2)
+        hit = (disc >= 0) & (uc > 0)
+        t = uc - np.sqrt(np.where(hit, disc, 0.0))
+        closer = hit & (t < ranges)
+        ranges[closer] = t[closer]
+        inten[closer] = bright
+    if rng is not None and noise:
+        ranges = ranges + rng.normal(0, noise, len(ranges))
+        inten = inten * rng.uniform(0.8, 1.2, len(inten))
+    return ranges, inten
+
+
+def centre_polar(c):
+    return math.hypot(*c), math.atan2(c[1], c[0])
+
+
+# ----------------------------------------------------------------------------- extraction
+
+
+def test_fit_cylinder_exact_centre_not_surface():
+    centre = (1.2, 0.7)
+    r, i = synth_frame([centre])
+    sel = i > 5000
+    d, b = fit_cylinder(ANGLES[sel], r[sel], RADIUS)
+    want_d, want_b = centre_polar(centre)
+    assert d == pytest.approx(want_d, abs=1e-9)
+    assert b == pytest.approx(want_b, abs=1e-9)
+    assert r[sel].min() == pytest.approx(want_d - RADIUS, abs=1e-3)  # the surface is nearer
+
+
+def test_extract_several_reflectors_exact():
+    centres = [(1.0, 0.0), (2.5, 1.5), (-0.5, -3.0), (0.4, 0.9)]
+    r, i = synth_frame(centres)
+    det = extract_reflectors(LaserFrame(0.0, ANGLES, r, i), radius=RADIUS, threshold=3000)
+    got = sorted(zip(det.ranges.tolist(), det.bearings.tolist()))
+    want = sorted(centre_polar(c) for c in centres)
+    assert len(got) == 4
+    for (d, b), (wd, wb) in zip(got, want):
+        assert d == pytest.approx(wd, abs=1e-9)
+        assert b == pytest.approx(wb, abs=1e-9)
+    assert (det.hits >= 1).all()
+
+
+def test_a_wide_bright_surface_is_not_a_reflector():
+    r, i = synth_frame([(1.0, 0.0)])
+    # a reflective strip 40 cm wide on the wall (shiny surface)
+    strip = (ANGLES > 1.0) & (ANGLES < 1.1)
+    i[strip] = 9000
+    det = extract_reflectors(LaserFrame(0.0, ANGLES, r, i), radius=RADIUS, threshold=3000)
+    assert len(det) == 1 and det.rejected == 1
+
+
+def test_threshold_from_the_data_raw_scan():
+    rng = np.random.default_rng(1)
+    frames = []
+    for k in range(20):
+        r, i = synth_frame([(1.0, 0.2), (2.0, -1.0)], rng=rng, noise=0.003, dim=500.0, bright=8000.0)
+        i[rng.random(len(i)) < 0.5] *= rng.uniform(0.3, 2.0)  # ordinary surfaces vary a lot
+        frames.append(LaserFrame(float(k), ANGLES, r, i))
+    thr, method = choose_threshold(frames)
+    assert "Kittler" in method
+    assert 1200 < thr < 6400
+    res = scan_log(frames, radius=RADIUS)
+    assert [len(d) for d in res.detections] == [2] * 20
+    d1 = np.median([d.ranges[np.argmin(d.ranges)] for d in res.detections])
+    assert d1 == pytest.approx(math.hypot(1.0, 0.2), abs=0.004)
+
+
+def test_threshold_segmented_log():
+    r, i = synth_frame([(1.5, 0.0)], dim=0.0)
+    r[i == 0] = np.nan
+    thr, method = choose_threshold([LaserFrame(0.0, ANGLES, r, i)])
+    assert method.startswith("segmented")
+    assert thr == 9000
+
+
+def test_kittler_illingworth_separates_a_small_bright_class():
+    rng = np.random.default_rng(2)
+    v = np.r_[rng.normal(6.0, 0.4, 5000), rng.normal(9.0, 0.2, 60)]
+    t = kittler_illingworth(v)
+    assert t is not None and 7.0 < t < 8.8
+    assert kittler_illingworth(np.ones(10)) is None
+
+
+def test_no_intensities_warns():
+    r, _ = synth_frame([(1.0, 0.0)])
+    res = scan_log([LaserFrame(0.0, ANGLES, r, np.full(len(r), np.nan))], radius=RADIUS)
+    assert res.warnings and len(res.detections[0]) == 0
+
+
+# ----------------------------------------------------------------------------- bags
+
+
+def _laserscan(typestore, k, ranges, inten, stamp_ns):
+    Time = typestore.types["builtin_interfaces/msg/Time"]
+    Header = typestore.types["std_msgs/msg/Header"]
+    LaserScan = typestore.types["sensor_msgs/msg/LaserScan"]
+    kw = dict(seq=k) if "seq" in Header.__dataclass_fields__ else {}
+    header = Header(**kw, stamp=Time(sec=stamp_ns // 10**9, nanosec=stamp_ns % 10**9), frame_id="laser")
+    return LaserScan(header=header, angle_min=float(ANGLES[0]), angle_max=float(ANGLES[-1]), angle_increment=INC,
+                     time_increment=0.0, scan_time=0.025, range_min=0.02, range_max=30.0,
+                     ranges=np.asarray(ranges, np.float32), intensities=np.asarray(inten, np.float32))
+
+
+def write_bag(path: Path, version: int, frames, topics=("/scan",)):
+    from rosbags.typesys import Stores, get_typestore
+
+    if version == 1:
+        from rosbags.rosbag1 import Writer
+
+        ts = get_typestore(Stores.ROS1_NOETIC)
+        writer = Writer(path)
+        ser = ts.serialize_ros1
+    else:
+        from rosbags.rosbag2 import Writer
+
+        ts = get_typestore(Stores.ROS2_HUMBLE)
+        writer = Writer(path, version=8)
+        ser = ts.serialize_cdr
+    with writer:
+        conns = [writer.add_connection(t, "sensor_msgs/msg/LaserScan", typestore=ts) for t in topics]
+        for k, (r, i) in enumerate(frames):
+            stamp = 1_700_000_000_000_000_000 + k * 25_000_000
+            msg = _laserscan(ts, k, r, i, stamp)
+            for c in conns:
+                writer.write(c, stamp, ser(msg, "sensor_msgs/msg/LaserScan"))
+
+
+@pytest.mark.parametrize("version", [1, 2])
+def test_bag_written_here_is_read_back(tmp_path, version):
+    centre = (1.3, -0.4)
+    frames = [synth_frame([centre]) for _ in range(3)]
+    path = tmp_path / ("scan.bag" if version == 1 else "scan_bag")
+    write_bag(path, version, frames)
+    got = read_log(path)
+    assert len(got) == 3
+    assert got[1].t == pytest.approx(1_700_000_000.025)
+    assert np.allclose(got[0].angles, ANGLES, atol=1e-6)
+    res = scan_log(got, radius=RADIUS, threshold=5000)
+    want_d, want_b = centre_polar(centre)
+    for d in res.detections:
+        assert len(d) == 1
+        # float32 ranges in the message: micrometre rounding
+        assert d.ranges[0] == pytest.approx(want_d, abs=2e-5)
+        assert d.bearings[0] == pytest.approx(want_b, abs=1e-5)
+    if version == 2:  # the .db3 inside the directory works as well
+        db3 = next(path.glob("*.db3"))
+        assert len(read_log(db3)) == 3
+
+
+def test_bag_topics(tmp_path):
+    path = tmp_path / "two.bag"
+    write_bag(path, 1, [synth_frame([(1.0, 0.0)])], topics=("/front/scan", "/rear/scan"))
+    with pytest.raises(InputError, match="2 LaserScan topics"):
+        read_log(path)
+    assert len(read_log(path, topic="/rear/scan")) == 1
+    with pytest.raises(InputError, match="did you mean '/rear/scan'"):
+        read_log(path, topic="/rear/scn")
+
+
+def test_damaged_bag_is_an_input_error(tmp_path):
+    path = tmp_path / "broken.bag"
+    path.write_bytes(b"#ROSBAG V2.0\n" + b"\x00" * 50)
+    with pytest.raises(InputError, match="cannot read the bag"):
+        read_log(path)
+
+
+# ----------------------------------------------------------------------------- CSV
+
+
+def _csv_rows(r, i):
+    return [f"{math.degrees(a):.6f},{'' if not np.isfinite(x) else f'{x:.6f}'},{v:.1f}"
+            for a, x, v in zip(ANGLES, r, i)]
+
+
+def test_csv_blank_line_and_frame_column_framing(tmp_path):
+    f1 = synth_frame([(1.0, 0.3)])
+    f2 = synth_frame([(2.0, -0.5)])
+    blank = tmp_path / "blank.csv"
+    blank.write_text("angle_deg,range_m,intensity\n" + "\n".join(_csv_rows(*f1)) + "\n\n"
+                     + "\n".join(_csv_rows(*f2)) + "\n")
+    framed = tmp_path / "framed.csv"
+    rows = [f"{k},{row}" for k, f in enumerate((f1, f2)) for row in _csv_rows(*f)]
+    framed.write_text("# a comment\nframe,angle_deg,range_m,intensity\n" + "\n".join(rows) + "\n")
+    for path in (blank, framed):
+        frames = read_log(path)
+        assert len(frames) == 2
+        res = scan_log(frames, radius=RADIUS, threshold=5000)
+        for d, c in zip(res.detections, [(1.0, 0.3), (2.0, -0.5)]):
+            assert len(d) == 1
+            assert d.ranges[0] == pytest.approx(centre_polar(c)[0], abs=2e-6)
+            assert d.bearings[0] == pytest.approx(centre_polar(c)[1], abs=2e-6)
+
+
+def test_csv_times_and_missing_ranges(tmp_path):
+    path = tmp_path / "t.csv"
+    path.write_text("t_s,angle_deg,range_m,intensity\n5.0,0,1.0,10\n5.0,0.25,,0\n\n5.1,0,nan,0\n")
+    frames = read_csv(path)
+    assert [f.t for f in frames] == [5.0, 5.1]
+    assert np.isnan(frames[0].ranges[1]) and np.isnan(frames[1].ranges[0])
+
+
+@pytest.mark.parametrize("text, where", [
+    ("angle,range_m,intensity\n0,1,2\n", r"bad\.csv:1: header: missing column 'angle_deg'"),
+    ("angle_deg,range_m,intensity,colour\n0,1,2,3\n", r"bad\.csv:1: header: unknown column 'colour'"),
+    ("angle_deg,range_m,intensity\n0,1,2\n0,x,2\n", r"bad\.csv:3: range_m: not a number: 'x'"),
+    ("angle_deg,range_m,intensity\n0,1\n", r"bad\.csv:2: row 2: 2 cells, header has 3"),
+    ("angle_deg,range_m,intensity\n0,-1,2\n", r"bad\.csv:2: range_m: range must not be negative"),
+    ("", r"bad\.csv:1: <file>: CSV log is empty"),
+])
+def test_csv_errors_are_located(tmp_path, text, where):
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    with pytest.raises(InputError) as exc:
+        read_log(path)
+    assert re.search(where, str(exc.value)), str(exc.value)
+
+
+def test_unknown_log_format(tmp_path):
+    p = tmp_path / "scan.txt"
+    p.write_text("x")
+    with pytest.raises(InputError, match="unknown log format"):
+        read_log(p)
+    with pytest.raises(InputError, match="log not found"):
+        read_log(tmp_path / "nope.bag")
+
+
+# ----------------------------------------------------------------------------- SCANS.json
+
+
+def test_load_scans(tmp_path):
+    p = tmp_path / "s.json"
+    p.write_text('{"scans": [{"prior": [1, 2, 90], "detections": [[2.5, 30], [3, -45.5]]},'
+                 ' {"prior": [0, 0, 0], "detections": []}]}')
+    s = load_scans(p)
+    assert len(s) == 2
+    assert s.priors[0] == pytest.approx([1, 2, math.pi / 2])
+    assert s.counts.tolist() == [2, 0]
+    assert s.ranges[0, :2] == pytest.approx([2.5, 3.0])
+    assert s.bearings[0, :2] == pytest.approx([math.radians(30), math.radians(-45.5)])
+    assert np.isnan(s.ranges[1]).all()
+
+
+@pytest.mark.parametrize("text, where", [
+    ('{"scans": [\n{"prior": [1, 2, 3],\n "detections": [[1, 2],\n [true, 2]]}]}',
+     r"s\.json:4: scans\[0\]\.detections\[1\]: a detection is \[range_m, bearing_deg\]"),
+    ('{"scans": [\n  {"prior": [1, "2", 3], "detections": []}\n]}', r"s\.json:2: scans\[0\]\.prior: "),
+    ('{"scans": [\n  {"prior": [1, 2, 3], "detection": []}\n]}', r"did you mean 'detections'"),
+    ('{"scans": [\n  {"prior": [1, 2, 3], "detections": [[0, 2]]}\n]}',
+     r"s\.json:2: scans\[0\]\.detections\[0\]\[0\]: range must be positive"),
+    ('{"scan": []}', r"s\.json:1: <file>: missing key 'scans'"),
+    ('[1, 2]', r"must be a JSON object"),
+    ('{"scans": [\n {"prior": [1, 2, 3],\n  "detections": [[1, 2]]\n ]}', r"s\.json:4: <file>: JSON syntax error"),
+    ('{"scans": [{"prior": [1, 2, NaN], "detections": []}]}', r"prior"),
+])
+def test_load_scans_errors_are_located(tmp_path, text, where):
+    p = tmp_path / "s.json"
+    p.write_text(text)
+    with pytest.raises(InputError) as exc:
+        load_scans(p)
+    assert re.search(where, str(exc.value)), str(exc.value)
+
+
+# ----------------------------------------------------------------------------- real recordings
+
+
+BAGS = SHARED_DATA / "bags"
+
+
+@pytest.mark.skipif(not BAGS.is_dir(), reason="shared real recordings not present")
+def test_real_bags_give_the_reflector_centre():
+    """Development data (README there): one 90 mm reflector at the distance in the file name."""
+    for bag in sorted(BAGS.glob("*.bag")):
+        m = re.search(r"(\d+)\.bag$", bag.name)
+        if not m:
+            continue
+        res = scan_log(read_log(bag), radius=0.045)
+        best = [d.ranges[int(np.argmax(d.hits))] for d in res.detections if len(d)]
+        assert len(best) >= 0.9 * len(res.frames)
+        # a sanity bound, not the benchmark's 5 mm target (that figure is measured, not asserted)
+        assert np.median(best) == pytest.approx(int(m.group(1)) / 1000, abs=0.015)
