@@ -27,8 +27,10 @@ def progress_bar(total: int, description: str) -> Iterator[Any]:
         yield lambda n=1: progress.advance(task, n)
 
 
-def parse_levels(text: str | None) -> list[float] | None:
+def parse_levels(text: str | None, option: str = "--levels") -> list[float] | None:
     """``"0,1,2.5"`` -> ``[0.0, 1.0, 2.5]``; UsageError on anything else."""
+    import math
+
     from ..errors import UsageError
 
     if text is None:
@@ -36,10 +38,12 @@ def parse_levels(text: str | None) -> list[float] | None:
     try:
         levels = [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise UsageError(f"--levels '{text}' is not a comma-separated list of numbers",
-                         hint="e.g. --levels 0,1,2,4") from None
+        raise UsageError(f"{option} '{text}' is not a comma-separated list of numbers",
+                         hint=f"e.g. {option} 0,1,2,4") from None
     if not levels:
-        raise UsageError("--levels is empty", hint="e.g. --levels 0,1,2,4")
+        raise UsageError(f"{option} is empty", hint=f"e.g. {option} 0,1,2,4")
+    if not all(math.isfinite(v) for v in levels):
+        raise UsageError(f"{option} '{text}' holds a value that is not a finite number")
     return levels
 
 

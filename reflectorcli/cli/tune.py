@@ -7,7 +7,7 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from .batch import progress_bar
+from .batch import parse_levels, progress_bar
 from .common import EXIT_INTERRUPT, app, check_writable, emit_json, err, handled, out
 
 __all__ = ["tune_cmd"]
@@ -22,6 +22,12 @@ def tune_cmd(
                                              help="Held-out runs comparing the mission's gains with the tuned ones.")] = 4,
     patience: Annotated[int, typer.Option("--patience", min=1, max=20,
                                           help="A stage stops after this many candidates in a row that make the score worse.")] = 2,
+    kp_values: Annotated[Optional[str], typer.Option("--kp-values", metavar="A,B,C",
+                                                     help="Kp candidates, raised in this order (default: 0.25 … 64).")] = None,
+    ki_values: Annotated[Optional[str], typer.Option("--ki-values", metavar="A,B,C",
+                                                     help="Ki candidates, from small (default: 0.001 … 2).")] = None,
+    kd_values: Annotated[Optional[str], typer.Option("--kd-values", metavar="A,B,C",
+                                                     help="Kd candidates, from small (default: 0.5 … 100).")] = None,
     workers: Annotated[Optional[int], typer.Option("--workers", "-w", min=1, max=1024,
                                                    help="Local worker processes (default: all cores; 1 runs in this process).")] = None,
     scheduler: Annotated[Optional[str], typer.Option("--scheduler", metavar="tcp://HOST:PORT",
@@ -41,6 +47,7 @@ def tune_cmd(
     """
     with handled():
         from ..batch import PoolExecutor, RunCsv, make_executor, randomize_spec
+        from ..errors import UsageError
         from ..sim import load_mission
         from ..tuning import write_gains
         from ..tuning import tune as run_tune
@@ -48,9 +55,16 @@ def tune_cmd(
         check_writable(output, "tuned mission")
         check_writable(log, "run log")
         if output is not None and output.resolve() == mission_file.resolve():
-            from ..errors import UsageError
-
             raise UsageError("-o would overwrite the mission file itself", hint="write the tuned copy elsewhere")
+        from ..tuning import LADDERS
+
+        ladders = dict(LADDERS)
+        for stage, text in (("kp", kp_values), ("ki", ki_values), ("kd", kd_values)):
+            values = parse_levels(text, option=f"--{stage}-values")
+            if values is not None:
+                if any(v < 0 for v in values):
+                    raise UsageError(f"--{stage}-values must not be negative")
+                ladders[stage] = tuple(values)
         mission = load_mission(mission_file)
         ranges = randomize_spec(mission)
         executor = make_executor(workers, scheduler)
@@ -73,13 +87,11 @@ def tune_cmd(
                               markup=True, highlight=False)
 
             # the bar counts runs; the total is an upper bound (stages stop early)
-            from ..tuning import LADDERS
-
-            bound = seeds * (1 + sum(len(v) for v in LADDERS.values())) + 2 * check_seeds
+            bound = seeds * (1 + sum(len(v) for v in ladders.values())) + 2 * check_seeds
             try:
                 with progress_bar(bound, f"tuning {mission.name}") as advance:
                     result = run_tune(mission, executor=executor, seeds=seeds, check_seeds=check_seeds,
-                                      patience=patience, on_record=on_record)
+                                      patience=patience, ladders=ladders, on_record=on_record)
             finally:
                 if runs_log is not None:
                     runs_log.finish()
