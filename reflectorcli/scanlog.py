@@ -24,7 +24,8 @@ Reflector extraction (:func:`extract_reflectors`), per frame:
    when most beams carry no return at all (intensity 0) the log was thresholded upstream and
    every return counts; otherwise Kittler-Illingworth minimum-error thresholding on the log
    intensities of the returns, which, unlike Otsu, copes with a bright class of a few beams
-   against a thousand of ordinary surfaces.
+   against a thousand of ordinary surfaces (Otsu only when the classes are too clean for it).
+   No threshold when the bright class is not clearly brighter (``BRIGHT_RATIO``).
 2. **Clusters** of neighbouring beams above it (a gap of one beam is bridged; a range jump larger
    than the reflector's radius starts a new cluster); clusters wider than the cylinder could be
    are rejected.
@@ -60,6 +61,7 @@ __all__ = [
     "ScanResult",
     "choose_threshold",
     "kittler_illingworth",
+    "otsu",
     "extract_reflectors",
     "fit_cylinder",
     "scan_log",
@@ -67,6 +69,8 @@ __all__ = [
 ]
 
 CSV_COLUMNS = ("angle_deg", "range_m", "intensity")
+#: The bright class must be this many times brighter (median) than the rest to count as reflectors.
+BRIGHT_RATIO = 3.0
 _LASERSCAN = "sensor_msgs/msg/LaserScan"
 
 
@@ -519,10 +523,37 @@ def choose_threshold(frames: Sequence[LaserFrame]) -> tuple[float, str]:
     if len(returns) < 0.5 * len(inten):
         # most beams carry nothing: the log was thresholded upstream; every return is a reflector
         return float(returns.min()), "segmented log (background zeroed): every return"
-    t = kittler_illingworth(np.log(returns))
+    logs = np.log(returns)
+    t = kittler_illingworth(logs)
+    method = "minimum-error (Kittler-Illingworth) on log intensity"
+    if t is None:  # classes narrower than a histogram bin (clean synthetic levels): Otsu copes
+        t = otsu(logs)
+        method = "Otsu on log intensity"
     if t is None:
-        return math.inf, "none (one intensity class only)"
-    return float(math.exp(t)), "minimum-error (Kittler-Illingworth) on log intensity"
+        return math.inf, "none (one intensity level only)"
+    lo, hi = logs[logs < t], logs[logs >= t]
+    # a retro-reflector returns several times what a diffuse surface does; a split of one
+    # broad class is not a reflector class
+    if len(lo) and len(hi) and float(np.median(hi) - np.median(lo)) < math.log(BRIGHT_RATIO):
+        return math.inf, f"none (no intensity class {BRIGHT_RATIO:g}x brighter than the rest)"
+    return float(math.exp(t)), method
+
+
+def otsu(values: NDArray[np.float64], bins: int = 256) -> float | None:
+    """Otsu's threshold (maximum between-class variance); the middle of the best plateau."""
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if len(v) < 2 or v.max() <= v.min():
+        return None
+    h, e = np.histogram(v, bins=bins)
+    c = (e[:-1] + e[1:]) / 2
+    w0 = np.cumsum(h).astype(float)
+    w1 = w0[-1] - w0
+    m0 = np.cumsum(h * c)
+    with np.errstate(all="ignore"):
+        sb = np.nan_to_num((m0[-1] * w0 / w0[-1] - m0) ** 2 / (w0 * w1))
+    best = np.flatnonzero(sb >= sb.max() * (1 - 1e-12))
+    return float((e[best[0] + 1] + e[best[-1] + 1]) / 2)
 
 
 def fit_cylinder(angles: NDArray[np.float64], ranges: NDArray[np.float64], radius: float,
