@@ -398,24 +398,23 @@ def sightline_blocked(p: NDArray[np.float64], q: NDArray[np.float64], parts: Con
     out = np.zeros(len(p), dtype=bool)
     if not len(parts) or not len(p):
         return out
+    import shapely
+
     lo = np.minimum(p, q)
     hi = np.maximum(p, q)
     gidx, widx = parts.group_of()
-    for start in range(0, len(p), 4096):
-        sl = slice(start, start + 4096)
-        bb = parts.bbox
-        hit = ((lo[sl, 0, None] < bb[None, :, 2]) & (hi[sl, 0, None] > bb[None, :, 0])
-               & (lo[sl, 1, None] < bb[None, :, 3]) & (hi[sl, 1, None] > bb[None, :, 1]))
-        si, pi = np.nonzero(hit)
-        si = si + start
-        for g, (verts, _) in enumerate(parts.groups):
-            sel = gidx[pi] == g
-            if not sel.any():
-                continue
-            s_g = si[sel]
-            a, c, valid = _constraints(q[s_g], verts[widx[pi[sel]]])
-            inside = np.where(valid, np.einsum("bki,bi->bk", a, p[s_g]) < c, True).all(axis=1)
-            out[s_g[inside]] = True
+    # candidate parts by bounding box (an R-tree over the parts' boxes); exact test below
+    bb = parts.bbox
+    tree = shapely.STRtree(shapely.box(bb[:, 0], bb[:, 1], bb[:, 2], bb[:, 3]))
+    si, pi = tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+    for g, (verts, _) in enumerate(parts.groups):
+        sel = gidx[pi] == g
+        if not sel.any():
+            continue
+        s_g = si[sel]
+        a, c, valid = _constraints(q[s_g], verts[widx[pi[sel]]])
+        inside = np.where(valid, np.einsum("bki,bi->bk", a, p[s_g]) < c, True).all(axis=1)
+        out[s_g[inside]] = True
     return out
 
 
@@ -880,7 +879,7 @@ def _geometry(vis: _Vis, segs: _Segs, m: float, step: float, range_std: float,
     inv_b = 1.0 / bearing_std**2
     sums = np.zeros((6, n_u))
     csum = np.cumsum(cnt)
-    cuts = np.searchsorted(csum, np.arange(0, int(csum[-1]) if len(csum) else 0, 4 * _CHUNK), side="right")
+    cuts = np.searchsorted(csum, np.arange(0, int(csum[-1]) if len(csum) else 0, _CHUNK // 4), side="right")
     cuts = np.unique(np.concatenate([cuts, [len(cnt)]]))
     lo_i = 0
     for hi_i in cuts:

@@ -82,16 +82,17 @@ def check_cmd(
         if step_m is not None and not step_m > 0:
             raise UsageError("--step-m must be positive")
         t0 = time.perf_counter()
-        topo = load_map(map_file)
-        if layout_file is not None:
-            lay = load_layout(layout_file)
-            if lay.map_name != topo.name:
-                err.print(f"[yellow]warning:[/] layout '{layout_file}' was made for map '{lay.map_name}', "
-                          f"not '{topo.name}'")
-        else:
-            lay = generate_layout(topo)
-        progress = _LazyProgress(enabled=True)
+        progress = _LazyProgress(enabled=True)  # the clock runs from here: loading counts too
         try:
+            topo = load_map(map_file)
+            progress("layout", 0.0)
+            if layout_file is not None:
+                lay = load_layout(layout_file)
+                if lay.map_name != topo.name:
+                    err.print(f"[yellow]warning:[/] layout '{layout_file}' was made for map '{lay.map_name}', "
+                              f"not '{topo.name}'")
+            else:
+                lay = generate_layout(topo)
             res = check_coverage(topo, lay, max_std_m=max_std_m, step_m=step_m, progress=progress)
         finally:
             progress.close()
