@@ -47,10 +47,11 @@ def run_summary(mission: Mission, result: RunResult) -> RenderableType:
                  + (f"{cal.fixes}/{cal.scans} fixes" if cal.ok else f"failed ({cal.reason}); started from the node's pose"),
                  style=None if cal.ok else "yellow")
 
-    tr = Table(title="Tracking (true offset from the road centre; mm, degrees)", title_justify="left", show_edge=False)
-    for col in ("leg", "route", "m", "turns", "RMS", "max", "p95", "mean straights", "RMS straights",
-                "heading RMS °", "time s", "end err", "reached", "on road"):
-        tr.add_column(col, justify="left" if col in ("leg", "route") else "right")
+    tr = Table(title="Tracking: true offset from the road centre, mm (str. = on straights, away from turns; "
+                     "head. = heading error RMS; end = final position error)", title_justify="left", show_edge=False)
+    for col in ("leg", "route", "m", "turns", "RMS", "max", "p95", "str. mean", "str. RMS",
+                "head. °", "time s", "end", "goal", "road"):
+        tr.add_column(col, justify="left" if col in ("leg", "route") else "right", no_wrap=col == "route")
     for leg in result.legs:
         t = leg.tracking
         tr.add_row(str(leg.index), f"{leg.start} → {leg.goal}", f"{leg.route_m:.1f}", str(leg.turns),
@@ -64,10 +65,11 @@ def run_summary(mission: Mission, result: RunResult) -> RenderableType:
                f"{result.sim_time_s:.1f}", _mm(result.final_position_error_m), _yes(result.reached_goal),
                _yes(result.on_road), end_section=True)
 
-    lo = Table(title="Localization (fix error and estimate error against truth, mm)", title_justify="left",
+    lo = Table(title="Localization: fix error against truth, mm; false returns (sunlight) rejected or used; "
+                     "Kalman-gated fixes; mismatch events, slowdowns, recalibrations", title_justify="left",
                show_edge=False)
-    for col in ("leg", "scans", "fixes", "no fix", "fix RMS", "false returns", "rejected", "used",
-                "Kalman rejected", "mismatch", "slowdowns", "recalibrations"):
+    for col in ("leg", "scans", "fixes", "no fix", "fix RMS", "false", "rejected", "used",
+                "KF gated", "mismatch", "slowdowns", "recal."):
         lo.add_column(col, justify="left" if col == "leg" else "right")
     for leg in result.legs:
         lo.add_row(str(leg.index), str(leg.scans), str(leg.fixes), str(leg.no_fix), _mm(leg.fix_rms_m),

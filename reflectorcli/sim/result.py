@@ -78,6 +78,7 @@ class LegResult:
     start: str
     goal: str
     route_m: float
+    #: turns on the spot made in the leg (at its start and at corners)
     turns: int
     reached: bool
     on_road: bool
@@ -101,7 +102,7 @@ class LegResult:
     def from_counts(cls, leg: Leg, c: dict[str, Any], tracking: Tracking) -> LegResult:
         return cls(
             index=leg.index, start=leg.start, goal=leg.goal, route_m=leg.length,
-            turns=max(len(leg.straights) - 1, 0), reached=bool(c["reached"]), on_road=bool(c["on_road"]),
+            turns=int(c["turns"]), reached=bool(c["reached"]), on_road=bool(c["on_road"]),
             time_s=float(c["time"]), distance_m=float(c["distance"]),
             final_position_error_m=float(c["final_error"]), tracking=tracking, scans=c["scans"],
             fixes=c["fixes"], no_fix=c["no_fix"],

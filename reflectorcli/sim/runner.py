@@ -172,7 +172,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     s_leg: list[int] = []
     s_est: list[float] = []     # |estimate - truth| position, every step
     n_legs = len(mission.legs)
-    leg_counts = [dict(fixes=0, scans=0, no_fix=0, false_returns=0, false_rejected=0, false_used=0,
+    leg_counts = [dict(turns=0, fixes=0, scans=0, no_fix=0, false_returns=0, false_rejected=0, false_used=0,
                        mismatch_events=0, slowdowns=0, recalibrations=0, kalman_rejected=0, fix_err2=0.0,
                        distance=0.0, time=0.0, final_error=math.nan, reached=False, on_road=True)
                   for _ in range(n_legs)]
@@ -202,6 +202,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     err0 = (hs - he + math.pi) % _TWO_PI - math.pi
                     if abs(err0) < math.radians(0.2):
                         continue
+                    if abs(err0) > math.radians(45.0):  # a corner, not a re-alignment after a stop
+                        lc["turns"] += 1
                 delta = 0.0
                 limit.reset()
                 pid.reset()
