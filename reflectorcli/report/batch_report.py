@@ -73,9 +73,9 @@ def batch_summary(stats: Mapping[str, Any], *, mission: str, executor: str = "",
 
 def study_summary(study: Mapping[str, Any], *, mission: str) -> RenderableType:
     """One row per level of a robustness study: success rate and errors against the level."""
-    table = Table(show_edge=False, title=f"Study '{study['study']}' of {mission}: {study['label']}",
-                  title_justify="left")
-    table.add_column(study["parameter"], justify="right")
+    table = Table(show_edge=False, title=f"Study '{study['study']}' of {mission}: {study['parameter']} = "
+                  f"{study['label']}", title_justify="left")
+    table.add_column("level", justify="right")
     for col in ("runs", "success", "xt RMS p50 m", "xt RMS p95 m", "xt max m", "pos RMS p50 m",
                 "pos RMS p95 m", "mismatch mean", "raised"):
         table.add_column(col, justify="right")
@@ -126,11 +126,14 @@ def plot_batch(records: Sequence[Any], path: str | os.PathLike[str], *, title: s
     """Histograms of cross-track RMS and position RMS over the runs of a batch."""
     from .plots import plt, save_figure
 
-    xt = [r.summary["tracking"]["cross_track_rms_m"] for r in records if r.summary is not None]
-    pos = [r.summary["localization"]["position_rms_m"] for r in records if r.summary is not None]
+    def mm(v: Any) -> float:
+        return math.nan if v is None else 1000.0 * float(v)
+
+    xt = [mm(r.summary["tracking"]["cross_track_rms_m"]) for r in records if r.summary is not None]
+    pos = [mm(r.summary["localization"]["position_rms_m"]) for r in records if r.summary is not None]
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), dpi=100)
-    for ax, values, label, colour in ((axes[0], xt, "cross-track RMS [m]", "#1565c0"),
-                                      (axes[1], pos, "position RMS [m]", "#2e7d32")):
+    for ax, values, label, colour in ((axes[0], xt, "cross-track RMS [mm]", "#1565c0"),
+                                      (axes[1], pos, "position RMS [mm]", "#2e7d32")):
         finite = [v for v in values if v is not None and math.isfinite(v)]
         if finite:
             ax.hist(finite, bins=max(5, min(40, int(math.sqrt(len(finite))) * 2)), color=colour, alpha=0.85)
@@ -154,7 +157,7 @@ def plot_study(study: Mapping[str, Any], path: str | os.PathLike[str], *, title:
     levels = [lv["level"] for lv in study["levels"]]
 
     def col(key: str, q: str) -> list[float]:
-        return [math.nan if lv[key][q] is None else lv[key][q] for lv in study["levels"]]
+        return [math.nan if lv[key][q] is None else 1000.0 * lv[key][q] for lv in study["levels"]]
 
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 3.8), dpi=100)
     ax0.plot(levels, [100 * (lv["success_rate"] or 0.0) for lv in study["levels"]], marker="o", color="#2e7d32")
@@ -165,7 +168,7 @@ def plot_study(study: Mapping[str, Any], path: str | os.PathLike[str], *, title:
     ax1.plot(levels, col("cross_track_rms_m", "p95"), marker="o", ls="--", color="#1565c0", label="cross-track RMS p95")
     ax1.plot(levels, col("position_rms_m", "p50"), marker="s", color="#c62828", label="position RMS p50")
     ax1.plot(levels, col("position_rms_m", "p95"), marker="s", ls="--", color="#c62828", label="position RMS p95")
-    ax1.set_ylabel("error [m]")
+    ax1.set_ylabel("error [mm]")
     ax1.set_xlabel(study["label"])
     ax1.legend(fontsize=7, frameon=False)
     fig.suptitle(title)
