@@ -418,11 +418,19 @@ class Localizer:
         cons &= cidx[:, :, None] != cidx[:, None, :]
         cons |= np.eye(K, dtype=bool)[None] & cm[:, :, None]
         count = cons.sum(2)
-        best = np.argmax(count, 1)
-        nbest = count[np.arange(S), best]
-        inl = cons[np.arange(S), best]
+        # greedy clique, most-consistent first: a detection joins only when it is consistent with
+        # every member so far (being consistent with the best one alone lets a false return in
+        # that happens to match one or two distances)
+        order = np.argsort(-count, axis=1, kind="stable")
+        inl = np.zeros((S, K), bool)
+        rows1 = np.arange(S)
+        for step in range(K):
+            j = order[:, step]
+            cj = cons[rows1, j]
+            inl[rows1, j] = cm[rows1, j] & ~np.any(inl & ~cj, axis=1)
+        nbest = inl.sum(1)
         # a second, disjoint group as large as the best one: the scan fits two places equally well
-        rival = np.where(inl | ~cm, 0, count).max(1)
+        rival = np.where(inl | ~cm, 0, (cons & ~inl[:, None, :]).sum(2)).max(1)
         ambig_coarse = (rival >= nbest) & (nbest >= 2)
         few_coarse = nbest < 2
         code[few_coarse] = np.where(camb[few_coarse].any(1), _AMBIG, _FEW)
