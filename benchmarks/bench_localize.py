@@ -26,6 +26,7 @@ import argparse
 import json
 import math
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -214,23 +215,28 @@ def main() -> None:
 
     # ------------------------------------------------------------------ speed
     print(f"\n== 3. speed (one process, median of {args.repeats}; 2-core shared machine)")
-    times = []
+    # wall time suffers from the other processes on a shared machine; CPU time of this process
+    # is the figure for "one core"
+    wall, cpu = [], []
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         loc.locate_batch(prior_a, R, B)
-        times.append(time.perf_counter() - t0)
-    tb = statistics.median(times)
-    print(f"locate_batch : {len(scans) / tb:,.0f} scans/s ({tb / len(scans) * 1e6:.1f} us/scan, "
-          f"{len(scans):,} scans, {len(lay):,} reflectors)")
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    tb, cb = statistics.median(wall), statistics.median(cpu)
+    print(f"locate_batch : {len(scans) / cb:,.0f} scans/s per CPU second ({cb / len(scans) * 1e6:.1f} us/scan); "
+          f"wall {len(scans) / tb:,.0f} scans/s  ({len(scans):,} scans, {len(lay):,} reflectors)")
     m1 = min(2000, len(scans))
-    times = []
+    wall, cpu = [], []
     for _ in range(args.repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(m1):
             loc.locate(prior_a[k], scans[k][0], scans[k][1])
-        times.append(time.perf_counter() - t0)
-    t1 = statistics.median(times)
-    print(f"locate (1 scan per call): {m1 / t1:,.0f} scans/s ({t1 / m1 * 1e6:.0f} us/call)")
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    t1, c1 = statistics.median(wall), statistics.median(cpu)
+    print(f"locate (1 scan per call): {m1 / c1:,.0f} scans/s per CPU second ({c1 / m1 * 1e6:.0f} us/call); "
+          f"wall {m1 / t1:,.0f} scans/s")
     with tempfile.TemporaryDirectory() as tmp:
         lay_path = Path(tmp) / "dc.layout.yaml"
         write_layout(lay, lay_path)
@@ -242,15 +248,19 @@ def main() -> None:
         exe = [sys.executable, "-m", "reflectorcli", "locate", str(lay_path), str(scans_path), "--json"]
         if not (ROOT / "reflectorcli" / "__main__.py").exists():
             exe = [str(Path(sys.executable).parent / "reflectorcli"), *exe[3:]]
-        times = []
+        wall, cpu = [], []
         for _ in range(args.repeats):
             t0 = time.perf_counter()
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             proc = subprocess.run(exe, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-            times.append(time.perf_counter() - t0)
-        tc = statistics.median(times)
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            wall.append(time.perf_counter() - t0)
+            cpu.append(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime)
+        tc, cc = statistics.median(wall), statistics.median(cpu)
         nfix = len(json.loads(proc.stdout)["fixes"]) if proc.stdout else 0
-        print(f"reflectorcli locate --json: {len(scans) / tc:,.0f} scans/s end to end "
-              f"({tc:.2f} s for {nfix:,} scans incl. startup, layout and JSON; exit {proc.returncode})")
+        print(f"reflectorcli locate --json: {len(scans) / cc:,.0f} scans/s per CPU second end to end "
+              f"({cc:.2f} s CPU, {tc:.2f} s wall for {nfix:,} scans incl. startup, layout and JSON; "
+              f"exit {proc.returncode})")
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
-from scipy.stats import chi2 as _chi2
+from scipy.special import chdtri as _chdtri  # chi-square quantiles; scipy.stats takes a second to import
 
 if TYPE_CHECKING:  # pragma: no cover
     from .layout import Layout
@@ -311,8 +311,8 @@ class Localizer:
         # coarse gates stay below half the spacing: a grid shifted by one spacing must not match
         self.gate_cap = 0.45 * self.spacing
         self.coarse_count = int(coarse_count)
-        self._chi2_gate = float(_chi2.ppf(1 - _ALPHA, 2))
-        self._chi2_table = np.concatenate([[np.inf], _chi2.ppf(1 - _ALPHA, np.arange(1, 4097))])
+        self._chi2_gate = float(_chdtri(2, _ALPHA))
+        self._chi2_table = np.concatenate([[np.inf], _chdtri(np.arange(1, 4097), _ALPHA)])
 
     # ------------------------------------------------------------------ construction
     @classmethod

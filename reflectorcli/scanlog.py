@@ -243,14 +243,25 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
             problems.append(((*loc, "detections"), "'detections' must be a list of [range_m, bearing_deg]", None))
             dets.append([])
             continue
-        for j, d in enumerate(dl):
-            if type(d) is not list or len(d) != 2 or not (_is_num(d[0]) and _is_num(d[1])):
-                problems.append(((*loc, "detections", j), "a detection is [range_m, bearing_deg]: two finite numbers",
-                                 None))
-            elif d[0] <= 0:
-                problems.append(((*loc, "detections", j, 0), f"range must be positive, got {d[0]}", None))
         counts[k] = len(dl)
         dets.append(dl)
+    # the detections of all scans checked at once (set comprehensions run at C speed); only when
+    # something is off are they walked one by one to say where
+    pairs = [d for dl in dets for d in dl]
+    if pairs and not ({type(d) for d in pairs} == {list} and {len(d) for d in pairs} == {2}
+                      and {type(v) for d in pairs for v in d} <= {int, float}):
+        flat_ok = False
+    else:
+        flat = np.array(pairs, float).reshape(-1, 2)
+        flat_ok = bool(np.isfinite(flat).all() and (flat[:, 0] > 0).all())
+    if not flat_ok:
+        for k, dl in enumerate(dets):
+            for j, d in enumerate(dl):
+                loc = ("scans", k, "detections", j)
+                if type(d) is not list or len(d) != 2 or not (_is_num(d[0]) and _is_num(d[1])):
+                    problems.append((loc, "a detection is [range_m, bearing_deg]: two finite numbers", None))
+                elif d[0] <= 0:
+                    problems.append(((*loc, 0), f"range must be positive, got {d[0]}", None))
     if problems:
         lines = _json_lines(text)
 
@@ -264,7 +275,6 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
     ranges = np.full((S, max(N, 1)), np.nan)
     bearings = np.full((S, max(N, 1)), np.nan)
     if N:
-        flat = np.array([v for dl in dets for v in dl], float).reshape(-1, 2)
         rows = np.repeat(np.arange(S), counts)
         cols = np.arange(len(flat)) - np.repeat(np.cumsum(counts) - counts, counts)
         ranges[rows, cols] = flat[:, 0]
