@@ -38,7 +38,7 @@ import numpy as np
 import shapely
 
 from reflectorcli.layout import generate_layout, write_layout
-from reflectorcli.localize import Localizer, fisher_information, simulate_detections, two_reflector_fix
+from reflectorcli.localize import Localizer, fisher_information, simulate_detections
 from reflectorcli.topology import load_map
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -92,15 +92,6 @@ def road_poses(topo, rng: np.random.Generator, n: int) -> np.ndarray:
         out[k] = (ax + u * ux - lat * uy, ay + u * uy + lat * ux,
                   math.atan2(sign * uy, sign * ux) + rng.normal(0, math.radians(1)))
     return out
-
-
-def paper_pair(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> tuple[int, int] | None:
-    ahead = (a >= 0) & (np.abs(b) < math.pi / 2)
-    left = np.flatnonzero(ahead & (b > 0))
-    right = np.flatnonzero(ahead & (b < 0))
-    if len(left) == 0 or len(right) == 0:
-        return None
-    return int(left[np.argmin(r[left])]), int(right[np.argmin(r[right])])
 
 
 def main() -> None:
@@ -164,13 +155,13 @@ def main() -> None:
         used = a >= 0
         false_used += int(np.sum(used & (t < 0)))
         wrong_assoc += int(np.sum(used & (t >= 0) & (a != t)))
-        # the paper's fix from the left/right reflectors nearest ahead (true association)
-        r, b = scans[k]
-        pair = paper_pair(t, b, r)
-        if pair is not None:
-            i, j = pair
-            x, y, _ = two_reflector_fix(lay.xy[t[i]], lay.xy[t[j]], r[i], b[i], r[j], b[j])
-            paper_err.append(math.hypot(x - truth_a[k, 0], y - truth_a[k, 1]))
+        # the paper's fix from the left/right reflectors nearest ahead, with the association the
+        # least-squares fix made (the AGV has no other)
+        if ok[k]:
+            r, b = scans[k]
+            pf = loc.paper_fix(prior_a[k], r, b, fix=fb.fix(k))
+            if pf.ok:
+                paper_err.append(math.hypot(pf.x - truth_a[k, 0], pf.y - truth_a[k, 1]))
     sel = ok & np.isfinite(crlb_tr)
     rms = math.sqrt(float(np.mean(err[sel] ** 2)))
     bound = math.sqrt(float(np.mean(crlb_tr[sel])))
@@ -189,7 +180,7 @@ def main() -> None:
     if len(paper):
         print(f"paper 2-refl. : RMS position error {math.sqrt(np.mean(paper ** 2)) * 1e3:.3f} mm, "
               f"median {np.median(paper) * 1e3:.3f} mm, p95 {np.percentile(paper, 95) * 1e3:.3f} mm "
-              f"({len(paper):,} scans with a left and right reflector ahead); "
+              f"({len(paper):,} fixed scans with a left and right reflector ahead); "
               f"{math.sqrt(np.mean(paper ** 2)) / rms:.1f}x the least-squares error")
 
     # ------------------------------------------------------------------ real bags

@@ -342,7 +342,7 @@ class Localizer:
 
     # ------------------------------------------------------------------ many scans
     def locate_batch(self, priors: ArrayLike, ranges: ArrayLike, bearings: ArrayLike, *,
-                     chunk: int = 2048) -> FixBatch:
+                     chunk: int = 512) -> FixBatch:
         """Fixes of ``S`` scans at once: ``priors (S, 3)``, ``ranges``/``bearings`` ``(S, N)`` padded
         with NaN (see :func:`pad_scans`). Same results as :meth:`locate` scan by scan (to rounding).
 

@@ -99,3 +99,22 @@ def test_false_returns_away_from_reflectors_change_nothing(scene, fakes, rnd):
     assert sorted(f.used.tolist()) == sorted(base.used.tolist())
     assert math.hypot(f.x - base.x, f.y - base.y) < 1e-9
     assert angle_diff(f.heading, base.heading) < 1e-9
+
+
+values = st.one_of(st.floats(-5, 40, **finite), st.sampled_from([0.0, -1.0, math.nan, math.inf, -math.inf, 1e-12]))
+
+
+@settings(max_examples=150, deadline=None)
+@given(st.lists(st.tuples(values, values), max_size=30),
+       st.tuples(st.floats(-20, 20, **finite), st.floats(-20, 20, **finite), st.floats(-7, 7, **finite)))
+def test_any_input_gives_a_fix_or_a_reason(dets, prior):
+    r = np.array([d[0] for d in dets], float)
+    b = np.array([d[1] for d in dets], float)
+    f = LOC.locate(prior, r, b)
+    if f.ok:
+        assert np.isfinite([f.x, f.y, f.heading, f.std_m]).all()
+        assert len(f.used) >= 2 and len(set(f.used.tolist())) == len(f.used)
+        assert -math.pi <= f.heading <= math.pi
+    else:
+        assert f.reason and np.isnan(f.x)
+    assert f.rejected == int(np.isfinite(r).sum()) - len(f.used)
