@@ -40,6 +40,7 @@ from .topology import Topology
 __all__ = [
     "DEFAULT_TOLERANCE_M",
     "MEASURED_COLUMNS",
+    "MAX_COORD_M",
     "Measured",
     "Deviation",
     "Unexpected",
@@ -55,6 +56,9 @@ __all__ = [
 DEFAULT_TOLERANCE_M = 0.02
 #: Columns MEASURED.csv must have.
 MEASURED_COLUMNS = ("id", "x", "y")
+#: Coordinates beyond this many metres from the origin are refused as typing errors (a
+#: warehouse is not a thousand kilometres wide; larger values also overflow squared errors).
+MAX_COORD_M = 1e6
 
 
 @dataclass(frozen=True, eq=False)
@@ -249,6 +253,12 @@ def parse_measured(text: str, *, file: str = "<measured>") -> Measured:
                     continue
                 if not math.isfinite(v):
                     issues.append(Issue(file, line, name, f"not a finite number: '{cell}'"))
+                    bad = True
+                    continue
+                if abs(v) > MAX_COORD_M:
+                    issues.append(Issue(file, line, name, f"{cell} m is not a position in a building",
+                                        f"map coordinates are metres, at most {MAX_COORD_M:,.0f} from the origin; "
+                                        "was it written in millimetres?"))
                     bad = True
                     continue
                 vals.append(v)

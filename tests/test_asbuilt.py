@@ -122,6 +122,8 @@ def test_unexpected_alone_does_not_fail_but_is_reported_with_the_nearest_planned
     ("id,x,y\nA,1\n", ["m.csv:2: <row>: row has 2 fields"]),
     ("id,x,y\n,1,2\n", ["m.csv:2: id: empty id"]),
     ("id,x,y\nA,nan,2\n", ["m.csv:2: x: not a finite number"]),
+    ("id,x,y\nA,1e308,2\n", ["m.csv:2: x: 1e308 m is not a position in a building"]),
+    ("id,x,y\nA,1,-2500000\n", ["m.csv:2: y: -2500000 m is not", "millimetres"]),
     ("id,xx,y\nA,1,2\n", ["m.csv:1: x: missing column 'x'", "did you mean 'xx'?"]),
     ("id;x;y\nA;1;2\n", ["m.csv:1: <header>: columns are separated by ';'"]),
     ("", ["m.csv:1: <file>: no header and no rows"]),
