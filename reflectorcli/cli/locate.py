@@ -147,9 +147,9 @@ def locate_cmd(
                             f"{f.std_m * 1e3:.2f}", str(len(f.used)), str(f.rejected), "")
             else:
                 tab.add_row(str(k), "[red]no[/]", "", "", "", "", str(len(f.used)), str(f.rejected), f.reason)
-        if len(fixes) > max_rows:
-            tab.add_row(f"… {len(fixes) - max_rows:,} more (see --json)", "", "", "", "", "", "", "", "")
         out.print(tab)
+        if len(fixes) > max_rows:
+            out.print(f"… {len(fixes) - max_rows:,} more scans (see --json or --rows)")
         if fixes:
             reasons: dict[str, int] = {}
             for f in fixes:

@@ -134,9 +134,9 @@ def scan_cmd(
                     tab.add_row(str(k), f"{frames[k].t:.3f}", f"{r:.4f}", f"{math.degrees(b):.3f}", str(h),
                                 f"{i:g}", f"{s:.4f}")
                 shown += 1
-        if shown > max_rows:
-            tab.add_row(f"… {shown - max_rows:,} more (see --json)", "", "", "", "", "", "")
         out.print(tab)
+        if shown > max_rows:
+            out.print(f"… {shown - max_rows:,} more detections (see --json or --rows)")
         if len(frames) and n_det.sum():
             # a steady reflector in a static recording: the spread over frames is the noise
             one = [d.ranges[int(np.argmax(d.hits))] for d in res.detections if len(d)]
