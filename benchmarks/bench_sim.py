@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 import time
@@ -55,7 +56,7 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     files = args.missions or sorted((ROOT / "missions").glob("*.yaml"))
-    print(f"{'mission':<22} {'scheme':<6} {'sim s':>7} {'cold s':>7} {'wall s':>7} {'x real time':>11} "
+    print(f"{'mission':<22} {'scheme':<6} {'sim s':>7} {'cold s':>7} {'wall s':>7} {'x real time':>11} {'x (cpu)':>8} "
           f"{'steps':>6} {'scans':>6} {'us/step':>8} {'lidar us/scan':>13} {'fix us/scan':>11}")
     worst = math.inf
     for f in files:
@@ -64,21 +65,25 @@ def main() -> int:
             t0 = time.perf_counter()
             res = simulate(mission, scheme=scheme)
             cold = time.perf_counter() - t0
-            walls = []
+            walls, cpus = [], []
             for _ in range(args.repeats):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 res = simulate(mission, scheme=scheme)
                 walls.append(time.perf_counter() - t0)
+                cpus.append(time.process_time() - c0)
             wall = statistics.median(walls)
+            cpu = statistics.median(cpus)
             rtf = res.sim_time_s / wall
             worst = min(worst, rtf)
             traced = simulate(mission, scheme=scheme, record_trace=True)
             us_scan, us_fix = parts_cost(mission, traced)
             per_step = (wall - res.scans * (us_scan + us_fix) * 1e-6) / max(res.steps, 1) * 1e6
             print(f"{mission.name:<22} {scheme:<6} {res.sim_time_s:7.1f} {cold:7.3f} {wall:7.3f} {rtf:11.0f} "
+                  f"{res.sim_time_s / cpu:8.0f} "
                   f"{res.steps:6d} {res.scans:6d} {per_step:8.1f} {us_scan:13.1f} {us_fix:11.1f}"
                   f"   {'ok' if res.ok else 'FAILED'}")
-    print(f"\nslowest: {worst:.0f}x real time (target >= 1000x at dt 0.02 s with a 10-15 Hz lidar)")
+    print(f"\nslowest: {worst:.0f}x real time (target >= 1000x at dt 0.02 s with a 10-15 Hz lidar); "
+          f"machine load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return 0
 
 

@@ -69,7 +69,7 @@ def test_overrides_change_settings_and_are_validated(tmp_path):
 
 
 def test_missions_pickle_without_their_caches():
-    m = load_mission(MISSIONS[0])
+    m = load_mission(next(p for p in MISSIONS if p.stem == "fine-shuttle"))
     simulate(m)
     assert m.cache
     m2 = pickle.loads(pickle.dumps(m))

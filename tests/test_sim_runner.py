@@ -3,6 +3,7 @@ sunlight rejection, determinism, and every example mission."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -11,6 +12,11 @@ import pytest
 from conftest import MISSIONS
 from test_sim_helpers import LINE_MAP, PERFECT, deep_merge, write_case
 from reflectorcli.sim import load_mission, simulate
+
+
+@functools.lru_cache(maxsize=None)
+def _load_example(path):
+    return load_mission(path)  # shared by both schemes: the large map's lidar cells are built once
 
 
 def last_offset(result) -> float:
@@ -104,7 +110,7 @@ def test_sunlight_false_returns_are_rejected(tmp_path):
 
 
 def test_same_seed_same_result_other_seed_other_result(tmp_path):
-    m = load_mission(MISSIONS[0])
+    m = load_mission(next(p for p in MISSIONS if p.stem == "fine-shuttle"))
     a = simulate(m, seed=5, record_trace=True)
     b = simulate(m, seed=5, record_trace=True)
     c = simulate(m, seed=6, record_trace=True)
@@ -117,7 +123,7 @@ def test_same_seed_same_result_other_seed_other_result(tmp_path):
 @pytest.mark.parametrize("scheme", ["limit", "pid"])
 @pytest.mark.parametrize("mission_file", MISSIONS, ids=lambda p: p.stem)
 def test_every_example_mission_runs(mission_file, scheme):
-    m = load_mission(mission_file)
+    m = _load_example(mission_file)
     r = simulate(m, scheme=scheme)
     s = r.summary()
     assert s["scheme"] == scheme and s["sim_time_s"] > 0 and s["distance_m"] > 0

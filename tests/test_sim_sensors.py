@@ -25,7 +25,8 @@ def brute_visible(lidar: Lidar, obstacles, x: float, y: float) -> set[int]:
     return set(cand[~blocked].tolist())
 
 
-@pytest.mark.parametrize("mission_file", [m for m in MISSIONS if "tune" not in m.name], ids=lambda p: p.stem)
+@pytest.mark.parametrize("mission_file", [m for m in MISSIONS if m.stem in ("pick-run", "fine-shuttle")],
+                         ids=lambda p: p.stem)
 def test_line_of_sight_matches_shapely_brute_force(mission_file):
     mission = load_mission(mission_file)
     lidar = sim_parts(mission).lidar

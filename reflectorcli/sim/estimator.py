@@ -176,69 +176,107 @@ class TrackingLocalizer:
         return fix
 
     def _fast(self, prior: tuple[float, float, float], r: np.ndarray, b: np.ndarray) -> Fix | None:
+        # Plain floats on purpose: for a dozen detections a scalar loop beats two dozen numpy
+        # calls, each of which costs about a microsecond whatever its size.
         n = len(r)
         if n < 3:
             return None
         if n > self.k:
             sel = np.argpartition(r, self.k - 1)[: self.k]
-            rs, bs = r[sel], b[sel]
+            rl, bl, pos = r[sel].tolist(), b[sel].tolist(), sel.tolist()
         else:
-            sel = None
-            rs, bs = r, b
+            rl, bl, pos = r.tolist(), b.tolist(), list(range(n))
+        g = self._grid
+        slot0, slot1, xs, ys = g.slot0_l, g.slot1_l, g.xs, g.ys
+        gx0, gy0, inv, nx, ny, gate2, two = g.x0, g.y0, 1.0 / g.c, g.nx, g.ny, g.gate2, g.two
         x0, y0, h0 = prior
-        # detections in the lidar frame and, through the prior, in the map
-        px = rs * np.cos(bs)
-        py = rs * np.sin(bs)
         ch, sh = math.cos(h0), math.sin(h0)
-        mx = (x0 + ch * px) - sh * py
-        my = (y0 + sh * px) + ch * py
-        idx = self._grid.match(mx, my)
-        m = idx >= 0
-        nm = int(np.count_nonzero(m))
+        sr2, sb2 = self.sr2, self.sb2
+        cos, sin = math.cos, math.sin
+        W = Spx = Spy = Sqx = Sqy = Sxx = Syy = Sxy = Syx = Srr = 0.0
+        used: list[tuple[float, float, float, float, float]] = []
+        det: list[int] = []
+        refl: list[int] = []
+        for j in range(len(rl)):
+            rr = rl[j]
+            bb = bl[j]
+            px = rr * cos(bb)
+            py = rr * sin(bb)
+            mx = x0 + ch * px - sh * py
+            my = y0 + sh * px + ch * py
+            ix = (mx - gx0) * inv
+            iy = (my - gy0) * inv
+            if not (0.0 <= ix < nx and 0.0 <= iy < ny):
+                continue
+            key = int(ix) * ny + int(iy)
+            c = slot0[key]
+            if c < 0:
+                continue
+            qx, qy = xs[c], ys[c]
+            d2 = (qx - mx) ** 2 + (qy - my) ** 2
+            if two:
+                c1 = slot1[key]
+                if c1 >= 0:
+                    d21 = (xs[c1] - mx) ** 2 + (ys[c1] - my) ** 2
+                    if d21 < d2:
+                        c, qx, qy, d2 = c1, xs[c1], ys[c1], d21
+            if d2 > gate2:
+                continue
+            if c in refl:
+                return None  # two detections on one reflector: let the full localizer sort it out
+            w = 1.0 / (sr2 + sb2 * rr * rr)
+            W += w
+            Spx += w * px
+            Spy += w * py
+            Sqx += w * qx
+            Sqy += w * qy
+            Sxx += w * px * qx
+            Syy += w * py * qy
+            Sxy += w * px * qy
+            Syx += w * py * qx
+            Srr += w * rr * rr
+            used.append((px, py, qx, qy, w))
+            det.append(pos[j])
+            refl.append(c)
+        nm = len(used)
         if nm < 3:
             return None
-        if nm < len(m):
-            px, py, rs, idx = px[m], py[m], rs[m], idx[m]
-        if len(np.unique(idx)) < nm:
-            return None  # two detections on one reflector: let the full localizer sort it out
-        q = self.xy[idx]
-        w = 1.0 / (self.sr2 + self.sb2 * (rs * rs))
-        # every weighted sum the fit needs, in one product
-        cols = np.stack((px, py, q[:, 0], q[:, 1], px * q[:, 0], py * q[:, 1], px * q[:, 1], py * q[:, 0], rs * rs))
-        W = float(np.add.reduce(w))
-        Spx, Spy, Sqx, Sqy, Sxx, Syy, Sxy, Syx, Srr = (cols @ w).tolist()
         pcx, pcy, qcx, qcy = Spx / W, Spy / W, Sqx / W, Sqy / W
         th = math.atan2((Sxy - W * pcx * qcy) - (Syx - W * pcy * qcx), (Sxx - W * pcx * qcx) + (Syy - W * pcy * qcy))
         ct, st = math.cos(th), math.sin(th)
         tx = qcx - (ct * pcx - st * pcy)
         ty = qcy - (st * pcx + ct * pcy)
-        ex = (ct * px - st * py + tx) - q[:, 0]
-        ey = (st * px + ct * py + ty) - q[:, 1]
-        z = (ex * ex + ey * ey) * w
-        if float(np.maximum.reduce(z)) > self.res2:
-            return None
+        chi2 = 0.0
+        res2 = self.res2
+        for px, py, qx, qy, w in used:
+            ex = ct * px - st * py + tx - qx
+            ey = st * px + ct * py + ty - qy
+            z = (ex * ex + ey * ey) * w
+            if z > res2:
+                return None  # a detection that does not fit: a false return near a reflector?
+            chi2 += z
         # information matrix of (tx, ty, theta) for isotropic detection noise of variance 1/w;
         # sums of the rotated points follow from the sums of the unrotated ones
         a = -(st * Spx + ct * Spy)
-        c = ct * Spx - st * Spy
+        c_ = ct * Spx - st * Spy
         e = Srr
-        det_t = W * (W * e - c * c) - a * a * W
+        det_t = W * (W * e - c_ * c_) - a * a * W
         if det_t <= 0:
             return None
-        i00 = (W * e - c * c) / det_t
-        i01 = (a * c) / det_t
+        i00 = (W * e - c_ * c_) / det_t
+        i01 = (a * c_) / det_t
         i02 = -(a * W) / det_t
         i11 = (W * e - a * a) / det_t
-        i12 = -(c * W) / det_t
+        i12 = -(c_ * W) / det_t
         i22 = (W * W) / det_t
         cov = np.array([[i00, i01, i02], [i01, i11, i12], [i02, i12, i22]])
         tr = i00 + i11
         lam = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - (i00 * i11 - i01 * i01), 0.0))
+        idx = np.array(refl, dtype=np.int64)
         assoc = np.full(n, -1, dtype=np.int64)
-        pos = np.arange(n) if sel is None else sel
-        assoc[pos[m] if nm < len(m) else pos] = idx
+        assoc[det] = idx
         return Fix(True, tx, ty, (th + math.pi) % (2 * math.pi) - math.pi, cov, math.sqrt(max(lam, 0.0)),
-                   idx, n - nm, "", assoc, float(np.add.reduce(z)), 2 * nm - 3)
+                   idx, n - nm, "", assoc, chi2, 2 * nm - 3)
 
 
 class _GateGrid:
@@ -285,6 +323,11 @@ class _GateGrid:
             return
         self.two = bool((slot1 >= 0).any())
         self.slot0, self.slot1, self.xy = slot0, slot1, xy
+        # Python lists for the scalar loop (indexing a list is ten times faster than an array)
+        self.slot0_l = slot0.tolist()
+        self.slot1_l = slot1.tolist() if self.two else []
+        self.xs = xy[:, 0].tolist()
+        self.ys = xy[:, 1].tolist()
 
     def match(self, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
         """Index of the reflector within the gate of each point, or -1."""

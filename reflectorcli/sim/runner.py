@@ -26,7 +26,7 @@ from .estimator import Calibration, MismatchHandler, TrackingLocalizer, calibrat
 from .mission import Mission
 from .result import LegResult, RunResult, Trace, leg_figures
 from .sensors import Lidar, Pool, Zone
-from .vehicle import VehicleParams, update
+from .vehicle import VehicleParams
 
 __all__ = ["SCHEMES", "simulate", "time_limit", "resolve_scheme", "sim_parts"]
 
@@ -137,6 +137,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     scan_period = 1.0 / lid.rate_hz
     g_fix = ls.fix_gain
     t_max = time_limit(mission)
+    has_false = bool(lidar.interference)
 
     handler = MismatchHandler(threshold=ls.mismatch_threshold_m, slow_speed=v_slow,
                               max_fix_std=ls.max_fix_std_m, mount_x=mx)
@@ -180,7 +181,11 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     distance = 0.0
     timed_out = False
     noise = step_pool.floats(3 * 8192)
+    n_noise = len(noise)
     ni = 0
+    _dt, wb, v_lim, dv_max, w_lim, dw_max, eps, k_rad, bias, lag = vp.packed
+    r_right = (1.0 + eps) * (1.0 + k_rad)
+    r_left = 1.0 + k_rad
     delta = 0.0
     steps = 0
     events = ""
@@ -235,22 +240,55 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             vb = math.sqrt(2.0 * a_brake * rem)
                             if vb < vc:
                                 vc = vb if vb > _CREEP else _CREEP
-                        err = (hs + delta - he + math.pi) % _TWO_PI - math.pi
+                        err = hs + delta - he
+                        if err > math.pi or err < -math.pi:
+                            err = (err + math.pi) % _TWO_PI - math.pi
                         wc = k_head * err
-                    # ---- the vehicle moves (truth)
-                    h_old = h
-                    px_old, py_old = px, py
-                    px, py, h, v, w = update(t, (px, py, h, v, w), (vc, wc), vp)
+                    # ---- the vehicle moves (truth): vehicle.update, inlined for speed (same arithmetic)
+                    if vc > v_lim:
+                        vc = v_lim
+                    elif vc < -v_lim:
+                        vc = -v_lim
+                    dv = vc - v
+                    if dv > dv_max:
+                        dv = dv_max
+                    elif dv < -dv_max:
+                        dv = -dv_max
+                    v += dv
+                    wcl = wc
+                    if wcl > w_lim:
+                        wcl = w_lim
+                    elif wcl < -w_lim:
+                        wcl = -w_lim
+                    dw = (wcl - w) * lag
+                    if dw > dw_max:
+                        dw = dw_max
+                    elif dw < -dw_max:
+                        dw = -dw_max
+                    w += dw
+                    half = 0.5 * w * wb
+                    vr = (v + half) * r_right
+                    vl = (v - half) * r_left
+                    vt = 0.5 * (vr + vl)
+                    wt = (vr - vl) / wb + bias * vt
+                    dh = wt * dt
+                    if -1e-9 < dh < 1e-9:
+                        chord = vt * dt
+                    else:
+                        chord = vt * dt * math.sin(0.5 * dh) / (0.5 * dh)
+                    hm = h + 0.5 * dh
+                    px += chord * math.cos(hm)
+                    py += chord * math.sin(hm)
+                    h += dh
                     t += dt
                     steps += 1
-                    step_len = math.hypot(px - px_old, py - py_old)
-                    distance += step_len
+                    distance += chord if chord >= 0 else -chord
                     # ---- sensors: odometer (nominal wheel travel), gyro, compass
-                    if ni + 3 > len(noise):
+                    if ni + 3 > n_noise:
                         noise = step_pool.floats(3 * 8192)
                         ni = 0
                     odo = v * dt * (1.0 + s_odo * noise[ni])
-                    gyro = (h - h_old) / dt + b_gyro + s_gyro * noise[ni + 1]
+                    gyro = wt + b_gyro + s_gyro * noise[ni + 1]
                     comp = h + b_comp + s_comp * noise[ni + 2]
                     ni += 3
                     # ---- dead reckoning
@@ -258,7 +296,10 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     xe += odo * math.cos(hm)
                     ye += odo * math.sin(hm)
                     he += gyro * dt
-                    he += k_comp * ((comp - he + math.pi) % _TWO_PI - math.pi)
+                    dc = comp - he
+                    if dc > math.pi or dc < -math.pi:
+                        dc = (dc + math.pi) % _TWO_PI - math.pi
+                    he += k_comp * dc
                     # ---- scoring (truth)
                     ex, ey = xe - px, ye - py
                     s_est.append(ex * ex + ey * ey)
@@ -266,7 +307,10 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         along_t = (px - ax) * cx + (py - ay) * cy
                         off_t = -(px - ax) * cy + (py - ay) * cx
                         s_off.append(off_t)
-                        s_head.append((h - hs + math.pi) % _TWO_PI - math.pi)
+                        eh = h - hs
+                        if eh > math.pi or eh < -math.pi:
+                            eh = (eh + math.pi) % _TWO_PI - math.pi
+                        s_head.append(eh)
                         s_straight.append(_TRANSIENT_M <= along_t <= length - _TRANSIENT_M)
                         s_leg.append(li)
                         if off_t > half_w or off_t < -half_w:
@@ -280,8 +324,10 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         fix = tracker.locate((xe + mx * math.cos(he), ye + mx * math.sin(he), he),
                                          sc.ranges, sc.bearings)
                         lc["scans"] += 1
-                        false_mask = sc.truth < 0
-                        n_false = int(false_mask.sum())
+                        n_false = 0
+                        if has_false:
+                            false_mask = sc.truth < 0
+                            n_false = int(np.count_nonzero(false_mask))
                         if n_false:
                             lc["false_returns"] += n_false
                             used_false = int((fix.assoc[false_mask] >= 0).sum()) if len(fix.assoc) == len(sc.truth) else 0

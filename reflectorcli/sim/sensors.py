@@ -167,14 +167,23 @@ class Scan:
 
 
 class _Cell:
-    __slots__ = ("cand", "xy", "pair_c", "pair_planes")
+    __slots__ = ("cand", "xy", "pair_c", "pair_planes", "near", "pairs")
 
     def __init__(self, cand: NDArray[np.int64], xy: NDArray[np.float64], pair_c: NDArray[np.int64],
-                 pair_planes: NDArray[np.float64]) -> None:
+                 pair_planes: NDArray[np.float64], near: bool = True) -> None:
         self.cand = cand
         self.xy = xy
         self.pair_c = pair_c
         self.pair_planes = pair_planes
+        #: some reflector may be closer than the minimum range from somewhere in the cell
+        self.near = near
+        #: per uncertain pair, as plain floats for the scalar test: (candidate, ((nx, ny, c, n.q), ...))
+        self.pairs: list[tuple[int, tuple[tuple[float, float, float, float], ...]]] = []
+        for k, ci in enumerate(pair_c.tolist()):
+            qx, qy = float(xy[ci, 0]), float(xy[ci, 1])
+            planes = tuple((float(a), float(b), float(c), float(a * qx + b * qy))
+                           for a, b, c in pair_planes[k].tolist() if a != 0.0 or b != 0.0)
+            self.pairs.append((ci, planes))
 
 
 class Lidar:
@@ -272,7 +281,9 @@ class Lidar:
             pair_planes = np.ascontiguousarray(self.planes[pk[sel]])
             cand = cand[keep]
             pts = pts[keep]
-        return _Cell(cand, np.ascontiguousarray(pts), pair_c, pair_planes)
+        dc = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) if len(pts) else np.zeros(0)
+        near = bool((dc <= self.min_range + c * math.sqrt(0.5) + 1e-9).any())
+        return _Cell(cand, np.ascontiguousarray(pts), pair_c, pair_planes, near)
 
     def _lookup(self, x: float, y: float) -> _Cell:
         key = (math.floor(x / self.cell), math.floor(y / self.cell))
@@ -284,10 +295,23 @@ class Lidar:
     def visible(self, x: float, y: float) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Reflectors visible from the lidar at ``(x, y)``: indices and offsets ``(n, 2)`` (map frame)."""
         cell = self._lookup(x, y)
-        d = cell.xy - (x, y)
+        d, ok = self._in_reach(cell, x, y)
+        self._line_of_sight(cell, x, y, ok)
+        return cell.cand[ok], d[ok]
+
+    def _in_reach(self, cell: _Cell, x: float, y: float) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        d = cell.xy - np.array((x, y))
         r2 = np.einsum("ij,ij->i", d, d)
-        ok = (r2 <= self.reach2) & (r2 >= self.min2)
-        if len(cell.pair_c):
+        ok = r2 <= self.reach2
+        if cell.near:  # a reflector can be closer than the minimum range only in some cells
+            ok &= r2 >= self.min2
+        return d, ok
+
+    def _line_of_sight(self, cell: _Cell, x: float, y: float, ok: NDArray[np.bool_]) -> None:
+        pairs = cell.pairs
+        if not pairs:
+            return
+        if len(pairs) > 24:  # many: one vectorised pass
             pc = cell.pair_c
             live = ok[pc]
             if live.any():
@@ -296,55 +320,92 @@ class Lidar:
                 q = cell.xy[pc]
                 blocked = segments_blocked(np.full(n, x), np.full(n, y), q[:, 0], q[:, 1], cell.pair_planes[live])
                 ok[pc[blocked]] = False
-        return cell.cand[ok], d[ok]
+            return
+        # few: Cyrus-Beck on plain floats, the ray from the lidar (t = 0) to the reflector (t = 1)
+        live = ok[cell.pair_c].tolist()
+        hidden: list[int] = []
+        for (ci, planes), alive in zip(pairs, live):
+            if not alive:
+                continue
+            t0, t1 = 0.0, 1.0
+            for nx, ny, c, nq in planes:
+                pn = nx * x + ny * y
+                num = c - pn
+                den = nq - pn
+                if -1e-15 < den < 1e-15:
+                    if num <= 1e-12:
+                        t1 = -1.0  # parallel and outside this side: the ray misses the piece
+                        break
+                    continue
+                tt = num / den
+                if den < 0:
+                    if tt > t0:
+                        t0 = tt
+                elif tt < t1:
+                    t1 = tt
+                if t1 - t0 <= _EPS_T:
+                    break
+            if t1 - t0 > _EPS_T and t0 < 1.0 - _EPS_T and t1 > _EPS_T:
+                hidden.append(ci)
+        if hidden:
+            ok[hidden] = False
 
     # ------------------------------------------------------------------ readings
     def scan(self, x: float, y: float, heading: float, noise: Pool, uniform: Pool) -> Scan:
         """One scan from the lidar pose ``(x, y, heading)``: noisy ranges and bearings, false returns.
 
         Returns come in no particular order (true detections first, then false ones); the
-        software does not rely on beam order.
+        software does not rely on beam order. Bearings are the lidar-frame angles plus noise
+        (within a noise width of [-pi, pi]).
         """
         if self.outages and any(z.contains(x, y) for z in self.outages):
             idx = np.zeros(0, dtype=np.int64)
             d = np.zeros((0, 2))
+            n_vis = 0
         else:
-            idx, d = self.visible(x, y)
-        n_vis = len(idx)
-        if self.miss_prob > 0 and n_vis:
-            seen = uniform.take(n_vis) >= self.miss_prob
-            idx, d = idx[seen], d[seen]
+            cell = self._lookup(x, y)
+            d, ok = self._in_reach(cell, x, y)
+            self._line_of_sight(cell, x, y, ok)
+            if self.miss_prob > 0:
+                n_vis = int(np.count_nonzero(ok))
+                ok &= uniform.take(len(ok)) >= self.miss_prob
+            else:
+                n_vis = -1
+            idx, d = cell.cand[ok], d[ok]
+            if n_vis < 0:
+                n_vis = len(idx)
         truth = idx
         if self.interference:
             f = self._false_returns(x, y, uniform)
-            if f is not None:
-                fd = f - (x, y)
-                fr2 = np.einsum("ij,ij->i", fd, fd)
-                keep = (fr2 >= self.min2) & (fr2 <= self.max2)
-                if keep.any():
-                    d = np.concatenate([d, fd[keep]])
-                    truth = np.concatenate([truth, np.full(int(keep.sum()), -1, dtype=np.int64)])
+            if f:
+                d = np.concatenate([d, np.array(f)])
+                truth = np.concatenate([truth, np.full(len(f), -1, dtype=np.int64)])
         m = len(d)
         e = noise.take(2 * m)
-        r = np.hypot(d[:, 0], d[:, 1])
+        ch, sh = math.cos(heading), math.sin(heading)
+        dl = d @ np.array(((ch, -sh), (sh, ch)))  # into the lidar frame
+        r = np.hypot(dl[:, 0], dl[:, 1])
         r += self.range_noise * e[:m]
-        b = np.arctan2(d[:, 1], d[:, 0])
-        b += self.bearing_noise * e[m:] - heading
-        b = (b + math.pi) % (2 * math.pi) - math.pi
+        b = np.arctan2(dl[:, 1], dl[:, 0])
+        b += self.bearing_noise * e[m:]
         return Scan(r, b, truth, n_vis)
 
-    def _false_returns(self, x: float, y: float, uniform: Pool) -> NDArray[np.float64] | None:
-        parts: list[NDArray[np.float64]] = []
+    def _false_returns(self, x: float, y: float, uniform: Pool) -> list[tuple[float, float]]:
+        """Offsets from the lidar of this scan's false returns (few: plain floats)."""
+        out: list[tuple[float, float]] = []
         for z in self.interference:
             if z.distance(x, y) > self.max_range:
                 continue
             k = _poisson(z.rate, uniform)
             if k:
-                u = uniform.take(2 * k).reshape(k, 2)
-                parts.append(np.array([z.x0, z.y0]) + u * (z.x1 - z.x0, z.y1 - z.y0))
-        if not parts:
-            return None
-        return parts[0] if len(parts) == 1 else np.concatenate(parts)
+                u = uniform.floats(2 * k)
+                for i in range(k):
+                    dx = z.x0 + (z.x1 - z.x0) * u[2 * i] - x
+                    dy = z.y0 + (z.y1 - z.y0) * u[2 * i + 1] - y
+                    r2 = dx * dx + dy * dy
+                    if self.min2 <= r2 <= self.max2:
+                        out.append((dx, dy))
+        return out
 
 
 def _poisson(lam: float, uniform: Pool) -> int:
