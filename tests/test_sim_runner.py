@@ -132,3 +132,20 @@ def test_every_example_mission_runs(mission_file, scheme):
         assert r.ok, s
     if scheme == "pid" and "poor" not in mission_file.stem:
         assert r.tracking.straight_rms_m <= 0.010
+
+
+def test_calibration_uses_the_start_nodes_four_reflectors(tmp_path):
+    m = load_mission(write_case(tmp_path, PERFECT))
+    assert len(m.start_corners) == 4
+    corners = m.layout.xy[m.start_corners]
+    assert sorted(map(tuple, corners.round(6).tolist())) == [(-0.5, -0.5), (-0.5, 0.5), (0.5, -0.5), (0.5, 0.5)]
+    r = simulate(m)
+    cal = r.calibration
+    assert cal.ok and cal.corners_seen == 4 and cal.fixes == m.spec.localization.calibration_scans
+    assert math.hypot(cal.x, cal.y) < 1e-9
+
+
+def test_calibration_without_all_four_reflectors_is_reported(tmp_path):
+    m = load_mission(write_case(tmp_path, deep_merge(PERFECT, {"sensors": {"miss_prob": 0.8}})))
+    cal = simulate(m, seed=2).calibration
+    assert not cal.ok and "corner reflectors" in cal.reason and cal.corners_seen < 4

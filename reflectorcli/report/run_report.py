@@ -44,7 +44,9 @@ def run_summary(mission: Mission, result: RunResult) -> RenderableType:
     )
     cal = result.calibration
     calib = Text(f"calibration at {mission.spec.start.node} ({mission.spec.start.case}): "
-                 + (f"{cal.fixes}/{cal.scans} fixes" if cal.ok else f"failed ({cal.reason}); started from the node's pose"),
+                 + (f"{cal.fixes}/{cal.scans} fixes from its {cal.corners} corner reflectors" if cal.ok
+                    else f"failed ({cal.reason}); " + ("fixed on the whole layout instead" if cal.fixes
+                                                       else "started from the node's pose")),
                  style=None if cal.ok else "yellow")
 
     tr = Table(title="Tracking: true offset from the road centre, mm (str. = on straights, away from turns; "

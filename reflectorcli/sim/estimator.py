@@ -46,34 +46,66 @@ class Calibration:
     scans: int
     fixes: int
     reason: str = ""
+    #: how many of the node's corner reflectors the calibration fixes used (all four when ok)
+    corners_seen: int = 0
+    corners: int = 0
 
 
 def calibrate(localizer: Localizer, prior: tuple[float, float, float], mount_x: float,
-              take_scan: Callable[[], tuple[np.ndarray, np.ndarray]], scans: int) -> Calibration:
-    """Average ``scans`` fixes taken standing on the start node; reference-point pose.
+              take_scan: Callable[[], tuple[np.ndarray, np.ndarray]], scans: int,
+              corners: np.ndarray | None = None) -> Calibration:
+    """Calibrate standing on the start node, from the node's own corner reflectors (METHOD.md 2).
 
     ``prior`` is the node's pose (reference point) the AGV believes it stands at; ``take_scan``
-    returns one scan's (ranges, bearings). Without any fix the prior is kept (``ok`` False).
+    returns one scan's (ranges, bearings); ``corners`` are the indices (into the localizer's
+    reflectors) of the node's corner reflectors. Each scan is fixed against those reflectors
+    only; the fixes that used every corner are averaged. Without such a fix the scans are fixed
+    against the whole layout instead (``ok`` False, with the reason), and without any fix the
+    prior is kept.
     """
     px, py, ph = prior
     lprior = (px + mount_x * math.cos(ph), py + mount_x * math.sin(ph), ph)
+    corner_idx = np.asarray(corners if corners is not None else [], dtype=np.int64)
+    own = None
+    if len(corner_idx) >= 2:
+        own = Localizer(localizer.xy[corner_idx], range_std_m=localizer.range_std,
+                        bearing_std_rad=localizer.bearing_std, max_range_m=localizer.max_range,
+                        prior_position_gate_m=0.1)
+    readings = [take_scan() for _ in range(scans)]
     xs: list[float] = []
     ys: list[float] = []
     hs: list[float] = []
+    seen = 0
     reason = ""
-    for _ in range(scans):
-        r, b = take_scan()
-        f = localizer.locate(lprior, r, b)
-        if f.ok:
-            xs.append(f.x - mount_x * math.cos(f.heading))
-            ys.append(f.y - mount_x * math.sin(f.heading))
-            hs.append(f.heading)
-        else:
-            reason = f.reason
+    if own is not None:
+        for r, b in readings:
+            f = own.locate(lprior, r, b)
+            n_used = len(np.unique(f.used)) if f.ok else 0
+            seen = max(seen, n_used)
+            if f.ok and n_used == len(corner_idx):
+                xs.append(f.x - mount_x * math.cos(f.heading))
+                ys.append(f.y - mount_x * math.sin(f.heading))
+                hs.append(f.heading)
+            elif not f.ok:
+                reason = f.reason
+        if not xs:
+            reason = (f"no scan fixed on all {len(corner_idx)} corner reflectors of the node (at most {seen})"
+                      + (f"; {reason}" if reason else ""))
+    else:
+        reason = "the node's corner reflectors are not in the layout"
+    ok = bool(xs)
+    if not xs:  # fall back on the whole layout, so the run can still start
+        for r, b in readings:
+            f = localizer.locate(lprior, r, b)
+            if f.ok:
+                xs.append(f.x - mount_x * math.cos(f.heading))
+                ys.append(f.y - mount_x * math.sin(f.heading))
+                hs.append(f.heading)
     if not xs:
-        return Calibration(False, px, py, ph, scans, 0, reason or "no fix")
+        return Calibration(False, px, py, ph, scans, 0, reason or "no fix", seen, len(corner_idx))
     h = math.atan2(sum(math.sin(a) for a in hs), sum(math.cos(a) for a in hs))
-    return Calibration(True, sum(xs) / len(xs), sum(ys) / len(ys), h, scans, len(xs))
+    return Calibration(ok, sum(xs) / len(xs), sum(ys) / len(ys), h, scans, len(xs), "" if ok else reason,
+                       seen, len(corner_idx))
 
 
 @dataclass

@@ -107,6 +107,30 @@ class Mission:
         return s
 
     @property
+    def start_corners(self) -> Any:
+        """Indices into the layout of the start node's corner reflectors (four on a plain road)."""
+        import numpy as np
+
+        from ..layout import MERGE_TOL
+
+        node = self.topo.node(self.spec.start.node)
+        s = self.topo.lattice.spacing
+        spots = []
+        for seg in self.topo.segments:
+            if node.lattice_id not in seg.nodes:
+                continue
+            dx, dy = seg.direction
+            lx, ly = seg.left
+            across = seg.width / 2 + self.topo.reflectors.setback
+            for a in (-0.5 * s, 0.5 * s):
+                for c in (-across, across):
+                    spots.append((node.x + a * dx + c * lx, node.y + a * dy + c * ly))
+        if not spots or not len(self.layout):
+            return np.zeros(0, dtype=np.int64)
+        d, k = self.layout.tree.query(np.array(spots))
+        return np.unique(k[d <= MERGE_TOL]).astype(np.int64)
+
+    @property
     def route_length(self) -> float:
         return sum(leg.length for leg in self.legs)
 

@@ -275,7 +275,8 @@ class RunResult:
             "timed_out": self.timed_out,
             "steps": self.steps,
             "calibration": {"ok": self.calibration.ok, "fixes": self.calibration.fixes,
-                            "scans": self.calibration.scans, "reason": self.calibration.reason},
+                            "scans": self.calibration.scans, "corners_seen": self.calibration.corners_seen,
+                            "corners": self.calibration.corners, "reason": self.calibration.reason},
             "overrides": {k: v for k, v in self.overrides},
             "legs": [leg.as_dict() for leg in self.legs],
         }

@@ -159,7 +159,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
         sc = lidar.scan(px + mx * math.cos(h), py + mx * math.sin(h), h, scan_noise, scan_uniform)
         return sc.ranges, sc.bearings
 
-    calib: Calibration = calibrate(loc, (start.x, start.y, h0), mx, take_scan, ls.calibration_scans)
+    calib: Calibration = calibrate(loc, (start.x, start.y, h0), mx, take_scan, ls.calibration_scans,
+                                   corners=mission.start_corners)
     xe, ye, he = calib.x, calib.y, calib.heading
     t = ls.calibration_scans * scan_period
     next_scan = t
