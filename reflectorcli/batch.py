@@ -430,25 +430,32 @@ def make_executor(workers: int | None = None, scheduler: str | None = None) -> S
 # ============================================================================= what each run does
 
 
-def randomize_spec(mission: Any) -> dict[str, tuple[float, float]]:
-    """The mission's ``batch.randomize`` ranges, ``{dotted path: (low, high)}`` sorted by path."""
+def randomize_spec(mission: Any) -> dict[str, tuple[float, float] | tuple[float, float, bool]]:
+    """The mission's ``batch.randomize`` ranges, ``{dotted path: (low, high)}`` sorted by path;
+    ``(low, high, True)`` for a whole-number setting (e.g. ``localization.calibration_scans``),
+    which is drawn as an integer."""
     spec = getattr(mission, "spec", None)
     section = getattr(spec, "batch", None)
     ranges = getattr(section, "randomize", None) if section is not None else None
     if not ranges:
         return {}
-    out: dict[str, tuple[float, float]] = {}
+    current = spec.model_dump(mode="python") if hasattr(spec, "model_dump") else {}
+    out: dict[str, tuple[float, float] | tuple[float, float, bool]] = {}
     for path in sorted(ranges):
         value = ranges[path]
         if hasattr(value, "low") and hasattr(value, "high"):
             lo, hi = value.low, value.high
         else:
             lo, hi = value
-        out[str(path)] = (float(lo), float(hi))
+        now = _get(current, str(path))
+        if isinstance(now, int) and not isinstance(now, bool):
+            out[str(path)] = (float(lo), float(hi), True)
+        else:
+            out[str(path)] = (float(lo), float(hi))
     return out
 
 
-def draw_overrides(ranges: Mapping[str, tuple[float, float]], seed: int) -> tuple[tuple[str, Any], ...]:
+def draw_overrides(ranges: Mapping[str, Sequence[Any]], seed: int) -> tuple[tuple[str, Any], ...]:
     """One run's disturbance levels: uniform in each range, from a Generator seeded by the run's
     seed, paths in sorted order (so the draws do not depend on the order the file lists them).
 
@@ -458,11 +465,18 @@ def draw_overrides(ranges: Mapping[str, tuple[float, float]], seed: int) -> tupl
     if not ranges:
         return ()
     rng = np.random.default_rng([int(seed), DRAW_STREAM])
-    return tuple((path, float(rng.uniform(lo, hi)) if hi > lo else float(lo))
-                 for path, (lo, hi) in sorted(ranges.items()))
+    out: list[tuple[str, Any]] = []
+    for path, r in sorted(ranges.items()):
+        lo, hi = r[0], r[1]
+        if len(r) > 2 and r[2]:  # a whole-number setting: uniform over the integers in [lo, hi]
+            a, b = math.ceil(lo), math.floor(hi)
+            out.append((path, int(rng.integers(a, b + 1)) if b > a else int(a)))
+        else:
+            out.append((path, float(rng.uniform(lo, hi)) if hi > lo else float(lo)))
+    return tuple(out)
 
 
-def plan_runs(base_seed: int, runs: int, *, ranges: Mapping[str, tuple[float, float]] | None = None,
+def plan_runs(base_seed: int, runs: int, *, ranges: Mapping[str, Sequence[Any]] | None = None,
               fixed: Mapping[str, Any] | None = None, scheme: str | None = None,
               first_index: int = 0) -> list[RunTask]:
     """The tasks of a batch: run ``i`` has seed ``base_seed + i``, its own random draws, and the
@@ -764,16 +778,37 @@ def study_levels(name: str, levels: Sequence[float] | None = None) -> tuple[Stud
     return study, chosen
 
 
-def check_overrides(mission: Any, ranges: Mapping[str, tuple[float, float]] | None = None,
-                    fixed_sets: Iterable[Mapping[str, Any]] = ({},)) -> None:
+def check_overrides(mission: Any, ranges: Mapping[str, Sequence[Any]] | None = None,
+                    fixed_sets: Iterable[Mapping[str, Any]] = ({},), *, fixed_what: str = "level") -> None:
     """Validate every override a batch will use before any work: both ends of each randomised
-    range and each fixed set (e.g. a study's levels). A path or value the mission rejects is
-    bad input (``InputError``, exit 2), not N failed runs."""
+    range (located at its ``batch.randomize`` line) and each fixed set (e.g. a study's levels:
+    a :class:`UsageError`). A value the mission rejects is bad input (exit 2), not N failed runs."""
+    from .errors import InputError, Issue
+
     ranges = dict(ranges or {})
+    marked = getattr(mission, "marked", None)
+    for path, r in ranges.items():
+        for end in (r[0], r[1]):
+            value: Any = int(end) if len(r) > 2 and r[2] else end
+            try:
+                mission.with_overrides({path: value})
+            except InputError as exc:
+                if marked is None:
+                    raise
+                where = marked.issue(("batch", "randomize", path), "")
+                raise InputError([Issue(where.file, where.line, where.path,
+                                        f"range end {value:g}: {i.path}: {i.message.replace(' (after overrides)', '')}",
+                                        i.hint) for i in exc.issues]) from None
     for fixed in fixed_sets:
-        free = {p: r for p, r in ranges.items() if p not in fixed}
-        for end in (0, 1):
-            mission.with_overrides({**{p: r[end] for p, r in free.items()}, **fixed})
+        if not fixed:
+            continue
+        try:
+            mission.with_overrides(dict(fixed))
+        except InputError as exc:
+            first = exc.issues[0]
+            text = ", ".join(f"{p} = {v:g}" for p, v in fixed.items())
+            raise UsageError(f"{fixed_what} {text}: {first.message.replace(' (after overrides)', '')}",
+                             first.hint) from None
 
 
 __all__ += ["check_overrides"]

@@ -88,6 +88,13 @@ def test_plan_runs_seeds_and_draws():
         plan_runs(0, 0)
 
 
+def test_whole_number_settings_draw_integers():
+    draws = [dict(draw_overrides({"localization.calibration_scans": (1.0, 5.0, True)}, s)) for s in range(40)]
+    values = [d["localization.calibration_scans"] for d in draws]
+    assert all(isinstance(v, int) and 1 <= v <= 5 for v in values)
+    assert set(values) == {1, 2, 3, 4, 5}
+
+
 def test_draws_independent_of_declaration_order():
     rev = dict(reversed(list(RANGES.items())))
     assert draw_overrides(RANGES, 9) == draw_overrides(rev, 9)
