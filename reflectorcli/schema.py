@@ -44,7 +44,11 @@ Num = Annotated[float, Strict(), Field(allow_inf_nan=False)]
 PosNum = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
 NonNegNum = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]
 #: ``[x, y]`` in metres.
-Point = Annotated[list[Num], Len(2, 2)]
+#: Map coordinates: finite and within 1,000 km of the origin, so that distances stay exact in
+#: float64 arithmetic (a fuzzed 1e308 would overflow the first squared distance).
+MAX_COORD_M = 1e6
+Coord = Annotated[float, Strict(), Field(ge=-MAX_COORD_M, le=MAX_COORD_M, allow_inf_nan=False)]
+Point = Annotated[list[Coord], Len(2, 2)]
 #: Identifiers: letters, digits, ``_ . -``; must not start with a dot or dash.
 Id = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$", max_length=64)]
 
@@ -83,7 +87,7 @@ class RoadSpec(Strict_):
 class ObstacleSpec(Strict_):
     id: Id
     kind: Literal["shelf", "wall", "column", "other"] = "other"
-    rect: Annotated[list[Num], Len(4, 4)] | None = None
+    rect: Annotated[list[Coord], Len(4, 4)] | None = None
     polygon: Annotated[list[Point], Len(3, 10_000)] | None = None
     repeat: Repeat | None = None
 
@@ -130,7 +134,7 @@ class LidarSpec(Strict_):
 
 class InterferenceSpec(Strict_):
     id: Id
-    rect: Annotated[list[Num], Len(4, 4)]
+    rect: Annotated[list[Coord], Len(4, 4)]
     false_per_scan: NonNegNum = 1.0
 
 
@@ -213,7 +217,15 @@ def _message(err: dict[str, Any], model: type[BaseModel], loc: tuple[str | int, 
         return f"missing required key '{loc[-1]}'", None
     if kind in _TYPE_WORDS:
         got = err.get("input")
-        return f"expected {_TYPE_WORDS[kind]}, got {_describe(got)}", None
+        hint = None
+        if isinstance(got, str) and "number" in _TYPE_WORDS[kind]:
+            try:
+                float(got)
+                hint = ("YAML reads an exponent without a decimal point and sign as text: write e.g. 1.0e+3, "
+                        "not 1e3")
+            except ValueError:
+                pass
+        return f"expected {_TYPE_WORDS[kind]}, got {_describe(got)}", hint
     if kind == "finite_number":
         return "must be a finite number (not NaN or infinity)", None
     if kind in ("too_short", "too_long"):
@@ -289,16 +301,16 @@ def validate(model: type[M], marked: Marked) -> M:
 
 class LayoutReflectorSpec(Strict_):
     id: Annotated[str, Strict(), Field(min_length=1, max_length=64)]
-    x: Num
-    y: Num
+    x: Coord
+    y: Coord
     road: Annotated[str, Strict()] | None = None
     node: Annotated[str, Strict()] | None = None
     side: Literal["left", "right", "extra", "surveyed"] = "surveyed"
 
 
 class LayoutDroppedSpec(Strict_):
-    x: Num
-    y: Num
+    x: Coord
+    y: Coord
     reason: Literal["corridor", "obstacle", "omit"]
     road: Annotated[str, Strict()]
     node: Annotated[str, Strict()]
@@ -460,7 +472,7 @@ class OutageSpec(Strict_):
     """A zone where the lidar sees no reflector (dust, a door left open, a blind spot)."""
 
     id: Id
-    rect: Annotated[list[Num], Len(4, 4)]
+    rect: Annotated[list[Coord], Len(4, 4)]
 
 
 class DisturbanceSpec(Strict_):
