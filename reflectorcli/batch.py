@@ -348,11 +348,17 @@ class DaskExecutor:
             raise UsageError("--scheduler needs dask.distributed, which is not installed",
                              hint="pip install 'dask[distributed]'") from None
         try:
-            self._client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)
+            self._client = Client(address, timeout=f"{timeout_s}s", set_as_default=False)  # type: ignore[no-untyped-call]
         except (OSError, TimeoutError, ValueError) as exc:
             raise UsageError(f"cannot connect to the Dask scheduler at {address}: {exc}",
                              hint="start one with 'dask scheduler' and 'dask worker ADDRESS', or drop --scheduler") from None
         self.address = address
+        try:  # a scheduler without workers would take the runs and never run them
+            self._client.wait_for_workers(1, timeout=timeout_s)  # type: ignore[no-untyped-call]
+        except (TimeoutError, OSError):
+            self._client.close()  # type: ignore[no-untyped-call]
+            raise UsageError(f"the Dask scheduler at {address} has no workers",
+                             hint=f"start some with 'dask worker {address}'") from None
         info = self._client.scheduler_info()
         nthreads = sum(int(w.get("nthreads", 1)) for w in info.get("workers", {}).values())
         self.workers = max(1, nthreads)
@@ -363,12 +369,12 @@ class DaskExecutor:
         from dask.distributed import as_completed
 
         if self._scattered is None or self._scattered[0] is not payload:
-            self._scattered = (payload, self._client.scatter(payload, broadcast=True, hash=False))
+            self._scattered = (payload, self._client.scatter(payload, broadcast=True, hash=False))  # type: ignore[no-untyped-call]
         remote = self._scattered[1]
         futures = [self._client.submit(fn, remote, t, pure=False) for t in tasks]
         position = {f.key: k for k, f in enumerate(futures)}
         try:
-            for f in as_completed(futures, loop=self._client.loop):
+            for f in as_completed(futures, loop=self._client.loop):  # type: ignore[no-untyped-call]
                 k = position[f.key]
                 try:
                     value = f.result()
@@ -378,13 +384,13 @@ class DaskExecutor:
                     yield Outcome(k, value)
                 f.release()
         finally:
-            unfinished = [f for f in futures if not f.done()]
+            unfinished = [f for f in futures if not f.done()]  # type: ignore[no-untyped-call]
             if unfinished:
-                self._client.cancel(unfinished)
+                self._client.cancel(unfinished)  # type: ignore[no-untyped-call]
 
     def close(self) -> None:
         self._scattered = None
-        self._client.close()
+        self._client.close()  # type: ignore[no-untyped-call]
 
     def __enter__(self) -> DaskExecutor:
         return self
@@ -439,7 +445,7 @@ def randomize_spec(mission: Any) -> dict[str, tuple[float, float] | tuple[float,
     ranges = getattr(section, "randomize", None) if section is not None else None
     if not ranges:
         return {}
-    current = spec.model_dump(mode="python") if hasattr(spec, "model_dump") else {}
+    current = spec.model_dump(mode="python") if spec is not None and hasattr(spec, "model_dump") else {}
     out: dict[str, tuple[float, float] | tuple[float, float, bool]] = {}
     for path in sorted(ranges):
         value = ranges[path]

@@ -260,7 +260,7 @@ def _score_records(gains: Gains, records: Sequence[RunRecord], *, effort_weight:
 
 
 def evaluate(mission: Any, gains: Gains, *, seeds_base: int, runs: int, executor: Any, first_index: int = 0,
-             ranges: Mapping[str, tuple[float, float]] | None = None,
+             ranges: Mapping[str, Sequence[Any]] | None = None,
              effort_weight: float = EFFORT_WEIGHT_M_PER_DEG,
              on_record: Callable[[RunRecord], None] | None = None) -> Evaluation | None:
     """Score ``gains`` over ``runs`` seeds ``seeds_base + first_index + i`` with the mission's

@@ -124,7 +124,9 @@ def tune_summary(result: Mapping[str, Any], *, mission: str) -> RenderableType:
 
 def plot_batch(records: Sequence[Any], path: str | os.PathLike[str], *, title: str) -> None:
     """Histograms of cross-track RMS and position RMS over the runs of a batch."""
-    from .plots import plt, save_figure
+    from .plots import save_figure  # noqa: I001 - first: it selects the headless backend
+
+    import matplotlib.pyplot as plt
 
     def mm(v: Any) -> float:
         return math.nan if v is None else 1000.0 * float(v)
@@ -152,7 +154,9 @@ def plot_batch(records: Sequence[Any], path: str | os.PathLike[str], *, title: s
 
 def plot_study(study: Mapping[str, Any], path: str | os.PathLike[str], *, title: str) -> None:
     """Success rate and cross-track / position errors against the swept level."""
-    from .plots import plt, save_figure
+    from .plots import save_figure  # noqa: I001 - first: it selects the headless backend
+
+    import matplotlib.pyplot as plt
 
     levels = [lv["level"] for lv in study["levels"]]
 
