@@ -1,4 +1,4 @@
-"""Hypothesis fuzz: arbitrary YAML structures where a map is expected never crash ``layout``.
+"""Hypothesis fuzz: arbitrary YAML structures where a map is expected never crash ``layout`` or ``check``.
 
 The mutation fuzz (tests/test_fuzz.py) edits real files line by line; this one builds documents
 that keep the map's keys but fill them with any YAML value, so every validator sees shapes its
@@ -85,8 +85,10 @@ maps = maps_strategy()
 def test_any_map_structure_gets_an_answer_not_a_crash(tmp_path_factory, doc):
     path = tmp_path_factory.mktemp("fz") / "map.yaml"
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
-    res = run_cli("layout", path, "--json")
-    assert res.exit_code in (0, 2), (res.exit_code, res.stderr)
-    assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr
-    if res.exit_code == 2:
-        assert LOCATED.match(res.stderr.splitlines()[0]), res.stderr
+    for args, codes in ((("layout", path, "--json"), (0, 2)), (("check", path, "--json"), (0, 1, 2))):
+        res = run_cli(*args)
+        assert res.exit_code in codes, (args[0], res.exit_code, res.stderr)
+        assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr
+        if res.exit_code == 2:
+            assert LOCATED.match(res.stderr.splitlines()[0]), res.stderr
+            break
