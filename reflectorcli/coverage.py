@@ -312,7 +312,7 @@ def _axis_box(v: NDArray[np.float64]) -> NDArray[np.bool_]:
     if v.shape[1] != 4:
         return np.zeros(len(v), dtype=bool)
     e = np.roll(v, -1, axis=1) - v
-    return np.all((e[..., 0] == 0) | (e[..., 1] == 0), axis=1)
+    return np.asarray(np.all((e[..., 0] == 0) | (e[..., 1] == 0), axis=1), dtype=bool)
 
 
 def _signed_area(v: NDArray[np.float64]) -> float:
@@ -446,8 +446,8 @@ def fisher_position_std(dx: NDArray[np.float64], dy: NDArray[np.float64], group:
     return _std_from_fisher(fxx, fxy, fyy, fxt, fyt, ftt)
 
 
-def _std_from_fisher(fxx: NDArray[np.float64], fxy: NDArray[np.float64], fyy: NDArray[np.float64],
-                     fxt: NDArray[np.float64], fyt: NDArray[np.float64], ftt: NDArray[np.float64]) -> NDArray[np.float64]:
+def _std_from_fisher(fxx: NDArray[Any], fxy: NDArray[Any], fyy: NDArray[Any], fxt: NDArray[Any],
+                     fyt: NDArray[Any], ftt: NDArray[Any]) -> NDArray[np.float64]:
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_t = np.where(ftt > 0, 1.0 / ftt, 0.0)
         a = fxx - fxt * fxt * inv_t
@@ -1185,4 +1185,4 @@ def _road_point(road: Any, s: float) -> tuple[float, float]:
             dx, dy = seg.direction
             return (round(seg.a[0] + t * dx, 9) + 0.0, round(seg.a[1] + t * dy, 9) + 0.0)
         acc += seg.length
-    return road.points[0]
+    return (float(road.points[0][0]), float(road.points[0][1]))

@@ -149,3 +149,28 @@ def test_help_has_example():
     assert "Example: reflectorcli check" in res.stdout
     for opt in ("--layout", "--json", "--plot", "--max-std-m", "--step-m"):
         assert opt in res.stdout
+
+
+def test_layout_of_another_map_is_refused_with_location(tmp_path):
+    lay = tmp_path / "paper.layout.yaml"
+    assert run_cli("layout", PAPER, "-o", lay).exit_code == 0
+    text = lay.read_text().replace('"CHG1", "n_1_0"', '"CHG1", "n_99_99", "n_1_0"', 1)
+    bad = write(tmp_path, "other.layout.yaml", text)
+    res = run_cli("check", PAPER, "--layout", bad)
+    assert res.exit_code == 2
+    assert res.stderr.startswith(f"{bad}:") and "calibration_nodes[1]" in res.stderr and "n_99_99" in res.stderr
+
+
+def test_empty_layout_fails_everywhere(tmp_path):
+    lay = tmp_path / "paper.layout.yaml"
+    assert run_cli("layout", PAPER, "-o", lay).exit_code == 0
+    lines = lay.read_text().splitlines()
+    head = [ln for ln in lines if not ln.startswith("  - {\"id\"")]
+    empty = write(tmp_path, "empty.layout.yaml", "\n".join(head).replace("calibration_nodes: [", "calibration_nodes: [] #[")
+                  .replace("reflectors:", "reflectors: []") + "\n")
+    res = run_cli("check", PAPER, "--layout", empty, "--json")
+    assert res.exit_code == 1, res.stderr
+    obj = res.json()
+    assert obj["reflectors"] == 0 and not obj["pass"]
+    assert obj["worst_position_std_m"] is None and obj["association_margin_m"] is None
+    assert {g["reason"] for g in obj["gaps"]} == {"ahead", "total"}

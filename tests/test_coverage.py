@@ -343,3 +343,46 @@ def test_random_maps_agree_with_brute_force(seed: int):
     topo, lay = random_map(seed)
     res, brute = assert_agrees(topo, lay)
     assert brute.samples > 100
+
+
+# ----------------------------------------------------------------------------- association margin
+
+
+def test_association_margin_only_counts_reflectors_seen_together():
+    base = {"roads": [{"id": "r", "points": [[0, 0], [6, 0]]}], "lidar": {"max_range_m": 30, "mount_x_m": 0.3}}
+    topo = topo_from(base)
+    grid = generate_layout(topo).xy
+    close = np.vstack([grid, [[3.0, 8.0], [3.2, 8.0]]])  # 0.2 m apart, far off the road
+    res = check_coverage(topo, custom_layout(topo, close))
+    assert res.association.margin == pytest.approx(0.1)
+    assert set(res.association.reflectors) == {f"T{len(grid)}", f"T{len(grid) + 1}"}
+    # a wall between the road and the close pair: they are never seen, the grid's 1 m spacing rules
+    walled = topo_from({**base, "obstacles": [{"id": "w", "kind": "wall", "rect": [-30, 5, 40, 5.2]}]})
+    res = check_coverage(walled, custom_layout(walled, close))
+    assert res.association.margin == pytest.approx(0.5)
+    # a pair 0.4 m apart on both sides of the wall: one is seen, the other never, so never together
+    split = np.vstack([grid, [[3.0, 4.9], [3.0, 5.3]]])
+    res = check_coverage(walled, custom_layout(walled, split))
+    assert res.association.margin == pytest.approx(0.5)
+    res = check_coverage(topo, custom_layout(topo, split))  # without the wall they are
+    assert res.association.margin == pytest.approx(0.2)
+
+
+def test_no_reflectors_at_all():
+    topo = topo_from({"roads": [{"id": "r", "points": [[0, 0], [3, 0]]}]})
+    res = check_coverage(topo, custom_layout(topo, np.zeros((0, 2))))
+    assert not res.passed
+    assert {(g.direction, g.reason, g.length) for g in res.gaps} == {
+        ("+", "ahead", 3.0), ("+", "total", 3.0), ("-", "ahead", 3.0), ("-", "total", 3.0)}
+    assert math.isinf(res.worst_std) and math.isinf(res.association.margin)
+    obj = res.to_json_dict()
+    assert obj["worst_position_std_m"] is None and obj["association_margin_m"] is None
+
+
+def test_reflectors_do_not_block_each_other():
+    topo = topo_from({"roads": [{"id": "r", "points": [[0, 0], [4, 0]]}], "lidar": {"max_range_m": 30}})
+    # a row of reflectors exactly in line with the lidar's sight lines
+    pts = [[6, 0], [7, 0], [8, 0], [-2, 0], [-3, 0]]
+    res = check_coverage(topo, custom_layout(topo, pts))
+    assert not res.gaps or all(g.reason == "geometry" for g in res.gaps)
+    assert_agrees(topo, custom_layout(topo, pts))

@@ -44,6 +44,20 @@ class _LazyProgress:
             self.bar = None
 
 
+def _check_layout_nodes(path: Path, lay: Any, topo: Any) -> None:
+    """A layout's calibration nodes must be nodes of the map (else it belongs to another map)."""
+    from ..errors import InputError
+    from ..yamlio import load_marked
+
+    index = topo.node_index
+    unknown = [(k, n) for k, n in enumerate(lay.calibration_nodes) if n not in index]
+    if unknown:
+        marked = load_marked(path, what="layout file", example_key="kind")
+        raise InputError(marked.issue(("calibration_nodes", k), f"calibration node '{n}' is not a node of map "
+                                      f"'{topo.name}'", "was this layout made for another map? regenerate it with "
+                                      "`reflectorcli layout MAP -o LAYOUT.yaml`") for k, n in unknown[:20])
+
+
 @app.command("check")
 def check_cmd(
     map_file: Annotated[Path, typer.Argument(metavar="MAP", help="Map file (YAML), e.g. maps/paper-1m.yaml.")],
@@ -88,6 +102,7 @@ def check_cmd(
             progress("layout", 0.0)
             if layout_file is not None:
                 lay = load_layout(layout_file)
+                _check_layout_nodes(layout_file, lay, topo)
                 if lay.map_name != topo.name:
                     err.print(f"[yellow]warning:[/] layout '{layout_file}' was made for map '{lay.map_name}', "
                               f"not '{topo.name}'")

@@ -29,6 +29,10 @@ def _mm(v: float) -> str:
     return "—" if not math.isfinite(v) else f"{v * 1000:.2f}"
 
 
+def _num(v: float) -> str:
+    return fmt_num(v) if math.isfinite(v) else "—"
+
+
 def _pt(p: tuple[float, float]) -> str:
     return f"({fmt_num(p[0])}, {fmt_num(p[1])})"
 
@@ -103,7 +107,9 @@ def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: fl
                 ct.add_column(col, justify="right" if col in ("x", "y", "visible", "required") else "left")
             for c in bad[:max_rows]:
                 why = ", ".join([*(f"no reflector at {_pt(p)}" for p in c.missing), *(f"{h} hidden" for h in c.hidden)])
-                ct.add_row(c.node, fmt_num(c.x), fmt_num(c.y), str(c.visible), str(c.required), why)
+                if not math.isfinite(c.x):
+                    why = "not a node of this map"
+                ct.add_row(c.node, _num(c.x), _num(c.y), str(c.visible), str(c.required), why)
             if len(bad) > max_rows:
                 ct.add_row("…", "", "", "", "", f"{len(bad) - max_rows} more (see --json)")
             parts.append(ct)
@@ -136,29 +142,25 @@ def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", pat
         ukey, first = np.unique(key[order], return_index=True)
         worst = np.fmax.reduceat(std[order], first)
         xy = prof.xy[order][first]
-        road = (ukey // 10**12)
-        segs = []
-        vals = []
-        for k in range(len(ukey) - 1):
-            if road[k] == road[k + 1] and np.isfinite(worst[k]) and np.isfinite(worst[k + 1]):
-                segs.append([xy[k], xy[k + 1]])
-                vals.append(max(worst[k], worst[k + 1]))
-        if segs:
-            v = np.array(vals)
+        road_of = ukey // 10**12
+        ok = (road_of[:-1] == road_of[1:]) & np.isfinite(worst[:-1]) & np.isfinite(worst[1:])
+        segs = np.stack([xy[:-1][ok], xy[1:][ok]], axis=1)
+        if len(segs):
+            v = np.maximum(worst[:-1][ok], worst[1:][ok])
             lo = max(float(np.nanmin(v)), 1e-6)
             hi = max(float(np.nanmax(v)), lo * 1.01, res.max_std)
-            lc = LineCollection(segs, array=v, cmap="viridis", norm=LogNorm(lo, hi), linewidths=2.0, zorder=4)
+            lc = LineCollection(list(segs), array=v, cmap="viridis", norm=LogNorm(lo, hi), linewidths=2.0, zorder=4)
             ax.add_collection(lc)
-            cb = fig.colorbar(lc, ax=ax, fraction=0.03, pad=0.12)
+            cb = fig.colorbar(lc, ax=ax, fraction=0.025, shrink=0.8, pad=0.12)
             cb.set_label("position std (CRLB) [m]")
 
     colours = {"ahead": "#d50000", "total": "#ff6d00", "geometry": "#aa00ff"}
     seen: set[str] = set()
     for g in res.gaps:
-        road = next(r for r in topo.roads if r.id == g.road)
-        pts = _road_polyline(road, min(g.s_start, g.s_end), max(g.s_start, g.s_end))
+        g_road = next(r for r in topo.roads if r.id == g.road)
+        pts = _road_polyline(g_road, min(g.s_start, g.s_end), max(g.s_start, g.s_end))
         # draw on the right of the travel direction, so "+" and "-" gaps do not overlap
-        off = road.width * 0.3 * (-1 if g.direction == "+" else 1)
+        off = g_road.width * 0.3 * (-1 if g.direction == "+" else 1)
         shifted = _offset_polyline(pts, off)
         label = None if g.reason in seen else f"gap: {g.reason}"
         seen.add(g.reason)
