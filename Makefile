@@ -18,6 +18,10 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	@mkdir -p out
 	$(BIN)/reflectorcli layout maps/paper-1m.yaml -o out/paper-1m.layout.yaml --plot out/paper-1m.svg
+	$(BIN)/reflectorcli check maps/paper-1m.yaml --layout out/paper-1m.layout.yaml --plot out/paper-1m.coverage.svg
+	$(BIN)/reflectorcli run missions/pick-run.yaml --plot out/pick-run.svg --trace out/pick-run.trace.csv
+	$(BIN)/reflectorcli survey maps/paper-1m.yaml --format csv,html,svg,dxf,imk -o out/survey
+	@echo "demo outputs in out/: layout, coverage and mission drawings, trace, survey sheets"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2

@@ -244,3 +244,21 @@ def test_hand_edited_layout_loads_and_bad_one_is_located(tmp_path):
     dup.write_text(text + "  - {id: A, x: 0, y: 0}\n")
     with pytest.raises(InputError, match=r"dup.yaml:12: reflectors\[2\].id: duplicate reflector id 'A'"):
         load_layout(dup)
+
+
+def test_written_files_get_the_usual_mode_not_a_private_one(tmp_path):
+    import os
+    import stat
+
+    from reflectorcli.yamlio import atomic_write
+
+    mask = os.umask(0o022)
+    try:
+        atomic_write(tmp_path / "a.txt", "x")
+        assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o644
+        (tmp_path / "b.txt").write_text("old")
+        os.chmod(tmp_path / "b.txt", 0o600)
+        atomic_write(tmp_path / "b.txt", "new")
+        assert stat.S_IMODE((tmp_path / "b.txt").stat().st_mode) == 0o600
+    finally:
+        os.umask(mask)
