@@ -331,3 +331,28 @@ def test_html_prints_to_pdf_in_headless_chromium_with_a_page_per_zone(tmp_path):
 
     pages = len(re.findall(rb"/Type\s*/Page(?![s\w])", data))
     assert pages >= 1 + len(plan.zones), f"{pages} pages for {len(plan.zones)} zones"
+
+
+def test_cli_warns_when_ties_are_missing_or_too_long_for_a_tape(tmp_path):
+    text = MINI.read_text()
+    far = tmp_path / "far.yaml"
+    far.write_text(text.replace("[-1.5, -1.5]", "[-60, -1.5]").replace("[6.5, -1.5]", "[66, -1.5]"))
+    res = run_cli("survey", far, "-f", "csv", "-o", tmp_path / "a")
+    assert res.exit_code == 0
+    # CHG1 and P1 are named nodes near every reflector: no warning
+    assert "warning" not in res.stderr
+    lonely = tmp_path / "lonely.yaml"
+    body = text.replace("[-1.5, -1.5]", "[-60, -1.5]").replace("[6.5, -1.5]", "[66, -1.5]")
+    body = body.replace("  - {id: CHG1, at: [0, 0], tags: [charger]}\n", "").replace(
+        "  - {id: P1, at: [4, 3], tags: [station]}\n", "").replace("nodes:\n", "")
+    lonely.write_text(body)
+    res = run_cli("survey", lonely, "-f", "csv", "-o", tmp_path / "b")
+    assert res.exit_code == 0, res.stderr
+    assert "more than 30 m from their nearest reference point" in " ".join(res.stderr.split())
+    none = tmp_path / "none.yaml"
+    none.write_text(body.split("references:")[0] + "reflectors:" + body.split("reflectors:", 1)[1])
+    res = run_cli("survey", none, "-f", "csv", "-o", tmp_path / "c")
+    assert res.exit_code == 0, res.stderr
+    assert "0 reference point(s)" in " ".join(res.stderr.split())
+    rows = read_csv_sheet((tmp_path / "c" / survey_file_name("survey-mini", "csv")).read_bytes())
+    assert rows and all(r["ref1"] == "" and r["ref1_dist_m"] == "" for r in rows)

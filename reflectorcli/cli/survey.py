@@ -11,6 +11,9 @@ import typer
 from ..errors import UsageError
 from .common import EXIT_FAIL, app, check_writable, emit_json, err, handled, out
 
+#: A tie longer than a site tape (30 m) cannot be measured in one go: warn about it.
+LONG_TIE_M = 30.0
+
 
 @app.command("survey")
 def survey_cmd(
@@ -96,6 +99,14 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out) -> Non
         err.print(f"[yellow]warning:[/yellow] the map has {len(sp.refs)} reference point(s) (map `references` and "
                   "named nodes): tie distances on the sheets are blank where there is none to measure from; "
                   "add surveyed marks under `references:` in the map")
+    elif len(sp):
+        import numpy as np
+
+        far = int(np.count_nonzero(sp.tie_dist[:, 0] > LONG_TIE_M))
+        if far:
+            err.print(f"[yellow]warning:[/yellow] {far:,} of {len(sp):,} reflectors are more than {LONG_TIE_M:.0f} m "
+                      f"from their nearest reference point (farthest {np.nanmax(sp.tie_dist[:, 0]):.1f} m): too far "
+                      "for a tape; add surveyed marks (columns, wall marks) under `references:` in the map")
     written = write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
     if json_out:
         emit_json({
