@@ -386,3 +386,30 @@ def test_reflectors_do_not_block_each_other():
     res = check_coverage(topo, custom_layout(topo, pts))
     assert not res.gaps or all(g.reason == "geometry" for g in res.gaps)
     assert_agrees(topo, custom_layout(topo, pts))
+
+
+def random_scatter(seed: int):
+    """Reflectors scattered anywhere (not on a grid), star-shaped obstacles (often non-convex,
+    split into triangles), a polyline road with a corner, random range limits and a mount that
+    may put the lidar behind the reference point."""
+    rng = np.random.default_rng(seed)
+    roads = [{"id": "h", "points": [[0, 0], [8, 0], [8, 6]]}, {"id": "v", "points": [[3, -3], [3, 5]]}]
+    obstacles = []
+    for k in range(int(rng.integers(3, 9))):
+        cx, cy, rad = rng.uniform(-2, 10), rng.uniform(-4, 7), rng.uniform(0.1, 1.2)
+        angs = np.sort(rng.uniform(0, 2 * math.pi, int(rng.integers(3, 7))))
+        pts = [[round(cx + rad * math.cos(a), 4), round(cy + rad * math.sin(a), 4)] for a in angs]
+        poly = shapely.Polygon(pts)
+        if poly.is_valid and poly.area > 1e-3:
+            obstacles.append({"id": f"o{k}", "kind": "other", "polygon": pts})
+    topo = topo_from({"roads": roads, "obstacles": obstacles,
+                      "lidar": {"max_range_m": float(rng.uniform(2, 10)), "min_range_m": float(rng.uniform(0.05, 1)),
+                                "mount_x_m": float(rng.uniform(-0.3, 0.6))}})
+    xy = np.column_stack([rng.uniform(-3, 11, 60), rng.uniform(-5, 8, 60)])
+    return topo, custom_layout(topo, xy, diameter=float(rng.uniform(0.02, 0.1)))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_scattered_reflectors_and_odd_obstacles_agree_with_brute_force(seed: int):
+    topo, lay = random_scatter(seed)
+    assert_agrees(topo, lay)
