@@ -643,6 +643,8 @@ def aggregate(records: Sequence[RunRecord], *, planned: int | None = None, inter
         "cross_track_max_m": percentiles(col("tracking.cross_track_max_m")),
         "final_position_error_m": percentiles(col("final_position_error_m")),
         "recalibrations": {"mean": _mean(col("localization.recalibrations"))},
+        "false_rejected": {"mean": _mean(col("localization.false_rejected"))},
+        "false_returns": {"mean": _mean(col("localization.false_returns"))},
         "seeds": [records[0].seed, records[-1].seed] if records else [],
         "errors": [{"index": r.index, "seed": r.seed, "error": r.error} for r in records if r.failed],
         "not_ok": [{"index": r.index, "seed": r.seed} for r in records if not r.failed and not r.ok],
@@ -784,6 +786,31 @@ def study_levels(name: str, levels: Sequence[float] | None = None) -> tuple[Stud
     return study, chosen
 
 
+#: Id of the interference zone the sunlight study adds when the mission has none.
+STUDY_SUNLIGHT_ZONE = "study-sunlight"
+
+
+def study_level_sets(mission: Any, study: Study, levels: Sequence[float]) -> tuple[list[dict[str, Any]], str | None]:
+    """The fixed overrides of each level of ``study`` and a note on what the study added.
+
+    Sunlight scales the false returns of the map's (and the mission's) interference zones; a
+    mission with no zone at all would sweep nothing, so the study then adds one zone over the
+    whole map with one false return per scan at level 1.
+    """
+    base: dict[str, Any] = {}
+    note = None
+    if study.name == "sunlight":
+        extra = list(mission.spec.disturbance.interference)
+        if not mission.topo.interference and not extra:
+            x0, y0, x1, y1 = mission.topo.bounds(margin=1.0)
+            zone = {"id": STUDY_SUNLIGHT_ZONE, "rect": [float(x0), float(y0), float(x1), float(y1)],
+                    "false_per_scan": 1.0}
+            base = {"disturbance.interference": [zone]}
+            note = ("the mission's map has no interference zone: the study adds one over the whole map, "
+                    "one false return per scan at level 1")
+    return [{**base, study.path: float(v)} for v in levels], note
+
+
 def check_overrides(mission: Any, ranges: Mapping[str, Sequence[Any]] | None = None,
                     fixed_sets: Iterable[Mapping[str, Any]] = ({},), *, fixed_what: str = "level") -> None:
     """Validate every override a batch will use before any work: both ends of each randomised
@@ -812,9 +839,9 @@ def check_overrides(mission: Any, ranges: Mapping[str, Sequence[Any]] | None = N
             mission.with_overrides(dict(fixed))
         except InputError as exc:
             first = exc.issues[0]
-            text = ", ".join(f"{p} = {v:g}" for p, v in fixed.items())
+            text = ", ".join(f"{p} = {v:g}" for p, v in fixed.items() if isinstance(v, (int, float)))
             raise UsageError(f"{fixed_what} {text}: {first.message.replace(' (after overrides)', '')}",
                              first.hint) from None
 
 
-__all__ += ["check_overrides"]
+__all__ += ["check_overrides", "study_level_sets", "STUDY_SUNLIGHT_ZONE"]

@@ -299,6 +299,17 @@ def test_study_sweeps_one_level(short_mission, tmp_path, cli):
     assert table.exit_code == 0 and "Study 'sunlight'" in table.stdout
 
 
+def test_sunlight_study_adds_a_zone_where_the_map_has_none(short_mission, cli):
+    res = cli("batch", short_mission, "--study", "sunlight", "--levels", "0,4", "--runs", "2", "--workers", "1", "--json")
+    assert res.exit_code == 0, res.stderr
+    study = res.json()["study"]
+    assert "no interference zone" in study["note"]
+    low, high = study["levels"]
+    assert low["false_returns"]["mean"] == 0
+    assert high["false_returns"]["mean"] > 50  # four false returns per scan over the whole map
+    assert high["false_rejected"]["mean"] >= 0.9 * high["false_returns"]["mean"]  # the localizer rejects them
+
+
 def test_a_raising_run_is_reported_not_fatal(short_mission, tmp_path, cli, monkeypatch):
     import reflectorcli.sim as sim
 

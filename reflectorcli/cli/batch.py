@@ -77,7 +77,7 @@ def batch_cmd(
     """
     with handled():
         from ..batch import (PoolExecutor, RunCsv, aggregate, check_overrides, make_executor, plan_runs,
-                             randomize_spec, run_batch, study_levels)
+                             randomize_spec, run_batch, study_level_sets, study_levels)
         from ..errors import UsageError
         from ..report.plots import check_plot_path
         from ..sim import load_mission
@@ -94,13 +94,14 @@ def batch_cmd(
         mission = load_mission(mission_file)
         ranges = randomize_spec(mission)
         base = mission.seed if seed is None else seed
-        level_sets: list[dict[str, float]] = [{}]
+        level_sets: list[dict[str, Any]] = [{}]
+        note = None
         if chosen is not None:
             the_study, values = chosen
-            level_sets = [{the_study.path: v} for v in values]
+            level_sets, note = study_level_sets(mission, the_study, values)
         check_overrides(mission, ranges, level_sets)
         tasks = [t for fixed in level_sets for t in plan_runs(base, runs, ranges=ranges, fixed=fixed, scheme=scheme)]
-        over_paths = sorted(set(ranges) | {p for f in level_sets for p in f})
+        over_paths = sorted(set(ranges) | {p for f in level_sets for p, v in f.items() if isinstance(v, (int, float))})
         executor = make_executor(workers, scheduler)
         log = None
         with executor:
@@ -136,7 +137,7 @@ def batch_cmd(
                 recs = [r for r in result.records if _level_index(r, level_sets) == k]
                 per_level.append({"level": v, **aggregate(recs, planned=runs)})
             study_obj = {"study": the_study.name, "parameter": the_study.path, "label": the_study.label,
-                         "levels": per_level}
+                         "note": note, "levels": per_level}
             stats["study"] = study_obj
         if plot is not None and result.records:
             from ..report.batch_report import plot_batch, plot_study
@@ -153,6 +154,8 @@ def batch_cmd(
             out.print(batch_summary(stats, mission=mission.name, executor=result.executor, workers=result.workers))
             if study_obj is not None:
                 out.print(study_summary(study_obj, mission=mission.name))
+                if note:
+                    out.print(f"note: {note}")
             for path, what_ in ((output, "run table"), (plot, "plot")):
                 if path is not None and (path != plot or result.records):
                     out.print(f"wrote {what_} {path}")
@@ -165,7 +168,7 @@ def batch_cmd(
         raise typer.Exit(EXIT_OK if stats["failed"] == 0 else EXIT_FAIL)
 
 
-def _level_index(rec: Any, level_sets: list[dict[str, float]]) -> int:
+def _level_index(rec: Any, level_sets: list[dict[str, Any]]) -> int:
     """Which level set a record belongs to (by its overrides)."""
     if len(level_sets) == 1:
         return 0
