@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -24,16 +26,19 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def whole_process(map_path: Path, repeats: int) -> tuple[float, list[float]]:
+def whole_process(map_path: Path, repeats: int) -> tuple[float, list[float], float]:
     cmd = [sys.executable, "-c", "from reflectorcli.cli import main; main()", "check", str(map_path), "--json"]
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         proc = subprocess.run(cmd, capture_output=True, cwd=ROOT)
         times.append(time.perf_counter() - t0)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu.append(after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime)
         if proc.returncode not in (0, 1):
             sys.exit(f"check failed: {proc.stderr.decode()[-2000:]}")
-    return statistics.median(times), times
+    return statistics.median(times), times, statistics.median(cpu)
 
 
 def main() -> None:
@@ -52,7 +57,7 @@ def main() -> None:
     large = ROOT / "maps" / "distribution-centre.yaml"
     topo = load_map(large)
     lay = generate_layout(topo)
-    med, times = whole_process(large, repeats)
+    med, times, cpu = whole_process(large, repeats)
     lib = []
     for _ in range(repeats):
         t0 = time.perf_counter()
@@ -62,6 +67,9 @@ def main() -> None:
           f"{res.samples:,} samples, {len(res.gaps)} gaps")
     print(f"  whole process `check --json`: median {med:.2f} s of {repeats} "
           f"({', '.join(f'{t:.2f}' for t in times)}); budget 3 s")
+    # the machine is shared: the CPU time says how much of the wall time was ours
+    print(f"  its CPU time (user + sys): median {cpu:.2f} s; load average now {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} cores")
     print(f"  check_coverage() alone: median {statistics.median(lib):.2f} s")
     if args.skip_brute:
         return

@@ -40,6 +40,16 @@ The **association margin** is half the smallest distance between two reflectors 
 visible from one lidar position: a dead-reckoning position error below it keeps every
 detection nearest to its own predicted reflector (heading error is not included).
 
+**How it stays fast** (16,000 reflectors, 8 km of road well under a second): candidate
+(segment, reflector) pairs come from a sorted-coordinate box search; per segment, only obstacle
+parts whose box overlaps a pair's sight-line triangle are considered, and the common cases
+(an axis-aligned box, or any part lying between the road and the reflector) cast their shadow
+from a few projected corners; a piece covered by one shadow is dropped before the one global
+sweep that subtracts the remaining shadows (events of all pairs sorted once; each pair's
+events sum to zero, so one cumulative sum serves them all). The Fisher information is
+accumulated with ``np.bincount`` over flat (interval, sample) arrays, once per distinct lidar
+position (the two travel directions share most of them).
+
 **Calibration nodes** must see all of their corner reflectors (the four corners of the node's
 cell on every road through it) from every calibration pose: the vehicle's reference point on
 the node, heading along each road through the node in either direction, the lidar 360°.
@@ -1100,8 +1110,6 @@ def _assemble(topo: "Topology", layout: "Layout", segs: _Segs, counts: _Counts, 
               step: float) -> CoverageResult:
     n_seg = len(segs.length)
     chan = counts.chan
-    seg = chan // 4
-    dirn = (chan // 2) % 2
     kind = chan % 2
     need = np.where(kind == 0, NEED_AHEAD, NEED_TOTAL)
     fail = counts.count < need
