@@ -51,7 +51,8 @@ _STYLE = (
     ".refl{fill:#c62828;stroke:none}"
     ".ring{fill:none;stroke:#c62828;stroke-width:0.01}"
     ".extra{fill:#6a1b9a}"
-    ".dim{fill:none;stroke:#1565c0;stroke-width:0.008;stroke-dasharray:0.06 0.04;opacity:0.45}"
+    # solid, not dashed: a print engine expands every dash of a 100 m tie into its own segment
+    ".dim{fill:none;stroke:#1565c0;stroke-width:0.008;opacity:0.35}"
     ".calib{fill:none;stroke:#2e7d32;stroke-width:0.015}"
     ".omit{fill:none;stroke:#ff6f00;stroke-width:0.02}"
     ".refpt{fill:#0d47a1;stroke:none}"
@@ -119,6 +120,32 @@ def _in_box(xy: NDArray[np.float64], box: tuple[float, float, float, float]) -> 
 
 def _overlaps(b: Sequence[float], box: tuple[float, float, float, float]) -> bool:
     return not (b[2] < box[0] or b[0] > box[2] or b[3] < box[1] or b[1] > box[3])
+
+
+def _clip(x0: float, y0: float, x1: float, y1: float,
+          box: tuple[float, float, float, float]) -> tuple[float, float, float, float] | None:
+    """The part of segment (x0, y0)-(x1, y1) inside ``box`` (Liang-Barsky), or None.
+
+    >>> _clip(0, 0, 10, 0, (-1, -1, 4, 1))
+    (0.0, 0.0, 4.0, 0.0)
+    >>> _clip(5, 5, 6, 6, (0, 0, 1, 1)) is None
+    True
+    """
+    dx, dy = x1 - x0, y1 - y0
+    t0, t1 = 0.0, 1.0
+    for p, q in ((-dx, x0 - box[0]), (dx, box[2] - x0), (-dy, y0 - box[1]), (dy, box[3] - y0)):
+        if p == 0:
+            if q < 0:
+                return None
+            continue
+        t = q / p
+        if p < 0:
+            t0 = max(t0, t)
+        else:
+            t1 = min(t1, t)
+        if t0 > t1:
+            return None
+    return (x0 + t0 * dx, y0 + t0 * dy, x0 + t1 * dx, y0 + t1 * dy)
 
 
 def svg_drawing(plan: SurveyPlan, *, window: tuple[float, float, float, float] | None = None,
@@ -212,7 +239,10 @@ def svg_drawing(plan: SurveyPlan, *, window: tuple[float, float, float, float] |
                 if ref < 0:
                     continue
                 rp = plan.refs[ref]
-                parts.append(f'<line class="dim" x1="{_m(x)}" y1="{_m(y)}" x2="{_m(rp.x)}" y2="{_m(rp.y)}"/>')
+                seg = _clip(x, y, rp.x, rp.y, box)
+                if seg is not None:  # the reflector is inside the window, so only the far end is cut
+                    parts.append(f'<line class="dim" x1="{_m(seg[0])}" y1="{_m(seg[1])}" x2="{_m(seg[2])}" '
+                                 f'y2="{_m(seg[3])}" data-ref={quoteattr(rp.id)}/>')
         parts.append("</g>")
 
     omitted = [d for d in plan.layout.dropped if d.reason == "omit"]
