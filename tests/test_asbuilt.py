@@ -250,3 +250,21 @@ def test_cli_check_bad_csv_exits_2_with_file_line_column(tmp_path):
     assert res.exit_code == 2
     assert f"{tmp_path / 'm.csv'}:2: y: not a number: 'abc'" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_sheets_can_be_made_from_an_as_built_layout_with_surveyed_reflectors(tmp_path):
+    topo = load_map(MINI)
+    lay = generate_layout(topo)
+    rows = _sheet_rows(topo, lay) + [{"id": "NEW", "x": "2", "y": "-0.6"}]
+    (tmp_path / "m.csv").write_text(_write_rows(rows))
+    built = tmp_path / "as-built.yaml"
+    assert run_cli("survey", MINI, "--check", tmp_path / "m.csv", "--write-layout", built).exit_code == 0
+    res = run_cli("survey", MINI, "--layout", built, "-f", "csv,html,svg,dxf,imk", "-o", tmp_path / "s", "--json")
+    assert res.exit_code == 0, res.stderr
+    assert res.json()["reflectors"] == len(lay) + 1
+    sheet = list(csv.DictReader(io.StringIO((tmp_path / "s" / "survey-mini.survey.csv").read_text())))
+    new = next(r for r in sheet if r["id"] == "NEW")
+    # walked with the nearest road (main), on the right-hand (back) leg since y < 0
+    assert new["side"] == "surveyed" and new["road"] == ""
+    main_rows = [int(r["seq"]) for r in sheet if r["road"] == "main"]
+    assert min(main_rows) < int(new["seq"]) < max(main_rows)
