@@ -379,13 +379,19 @@ class Localizer:
 
     def _locate_core(self, prior: NDArray[np.float64], rng: NDArray[np.float64],
                      brg: NDArray[np.float64]) -> FixBatch:
+        # absurd priors (far outside any layout) may overflow squares; they end refused
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return self._locate_core_(prior, rng, brg)
+
+    def _locate_core_(self, prior: NDArray[np.float64], rng: NDArray[np.float64],
+                      brg: NDArray[np.float64]) -> FixBatch:
         S, N = rng.shape
         with np.errstate(invalid="ignore"):
             valid = np.isfinite(rng) & np.isfinite(brg) & (rng > 0) & (rng <= self.max_range)
         n_det = np.isfinite(rng).sum(1).astype(np.int64)
         rng = np.where(valid, rng, 0.0)
         brg = np.where(valid, brg, 0.0)
-        code = np.zeros(S, np.int64)
+        code = np.where(np.isfinite(prior).all(1), _OK, _FEW).astype(np.int64)
         assoc = np.full((S, N), -1, np.int64)
         pose = np.full((S, 3), np.nan)
         cov = np.full((S, 3, 3), np.nan)
@@ -478,6 +484,8 @@ class Localizer:
         few = live & (nused < 2)
         code[few] = np.where(amb[few].any(1), _AMBIG, _FEW)
         live = code == _OK
+        code[live & ~np.isfinite(p).all(1)] = _FEW
+        live = code == _OK
         cov = _inv3(H, live & (nused >= 2))
         thr = self._chi2_table[np.minimum(dof, len(self._chi2_table) - 1)]
         code[live & (dof > 0) & (chi2 > thr)] = _CHI2
@@ -530,6 +538,7 @@ class Localizer:
         R = len(self.xy)
         cand = np.full((S * N, 2), R, np.int64)
         dist = np.full((S * N, 2), np.inf)
+        valid = valid & np.isfinite(mx) & np.isfinite(my)
         sel = np.flatnonzero(valid.ravel())
         if len(sel):
             pts = np.empty((len(sel), 2))

@@ -69,6 +69,9 @@ __all__ = [
 ]
 
 CSV_COLUMNS = ("angle_deg", "range_m", "intensity")
+#: Largest magnitude of a coordinate, range or angle in a SCANS.json (1,000 km / degrees): beyond it
+#: a value is a typo, and squares of it would overflow.
+COORD_LIMIT = 1e6
 #: The bright class must be this many times brighter (median) than the rest to count as reflectors.
 BRIGHT_RATIO = 3.0
 _LASERSCAN = "sensor_msgs/msg/LaserScan"
@@ -232,6 +235,8 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
             problems.append((loc, "missing 'prior'", "the dead-reckoned pose [x_m, y_m, heading_deg]"))
         elif not (isinstance(pr, list) and len(pr) == 3 and all(_is_num(v) for v in pr)):
             problems.append(((*loc, "prior"), "'prior' must be three finite numbers [x_m, y_m, heading_deg]", None))
+        elif max(abs(pr[0]), abs(pr[1]), abs(pr[2])) > COORD_LIMIT:
+            problems.append(((*loc, "prior"), f"'prior' beyond {COORD_LIMIT:g} (m or degrees): not a real pose", None))
         else:
             priors[k] = (pr[0], pr[1], math.radians(pr[2]))
         dl = sc.get("detections")
@@ -253,7 +258,7 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
         flat_ok = False
     else:
         flat = np.array(pairs, float).reshape(-1, 2)
-        flat_ok = bool(np.isfinite(flat).all() and (flat[:, 0] > 0).all())
+        flat_ok = bool(np.isfinite(flat).all() and (flat[:, 0] > 0).all() and (np.abs(flat) <= COORD_LIMIT).all())
     if not flat_ok:
         for k, dl in enumerate(dets):
             for j, d in enumerate(dl):
@@ -262,6 +267,8 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
                     problems.append((loc, "a detection is [range_m, bearing_deg]: two finite numbers", None))
                 elif d[0] <= 0:
                     problems.append(((*loc, 0), f"range must be positive, got {d[0]}", None))
+                elif max(abs(d[0]), abs(d[1])) > COORD_LIMIT:
+                    problems.append((loc, f"detection beyond {COORD_LIMIT:g} (m or degrees): not a real reading", None))
     if problems:
         lines = _json_lines(text)
 

@@ -310,3 +310,13 @@ def test_out_of_range_detections_are_rejected(paper):
     f = loc.locate(truth, r, b)
     assert f.ok
     assert f.rejected == int((r > 5.0).sum()) > 0
+
+
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+@pytest.mark.parametrize("prior", [(1e300, 0.0, 0.0), (math.nan, 0.0, 0.0), (0.0, 0.0, 1e300), (1e7, -1e7, 0.0)])
+def test_absurd_priors_are_refused_quietly(paper, prior):
+    _, lay = paper
+    loc = Localizer(lay.xy, **EXACT)
+    r, b = measure(lay.xy[near(lay, (5.3, 0.1), 5.0)], (5.3, 0.1, 0.0))
+    f = loc.locate(prior, np.r_[r, 1e300], np.r_[b, 0.0])
+    assert not f.ok and f.reason

@@ -290,6 +290,8 @@ def test_load_scans(tmp_path):
     ('[1, 2]', r"must be a JSON object"),
     ('{"scans": [\n {"prior": [1, 2, 3],\n  "detections": [[1, 2]]\n ]}', r"s\.json:4: <file>: JSON syntax error"),
     ('{"scans": [{"prior": [1, 2, NaN], "detections": []}]}', r"prior"),
+    ('{"scans": [{"prior": [1e300, 2, 0], "detections": []}]}', r"scans\[0\]\.prior: 'prior' beyond 1e\+06"),
+    ('{"scans": [\n{"prior": [1, 2, 0],\n "detections": [[1e308, 2]]}]}', r"s\.json:3: scans\[0\]\.detections\[0\]: detection beyond"),
 ])
 def test_load_scans_errors_are_located(tmp_path, text, where):
     p = tmp_path / "s.json"
