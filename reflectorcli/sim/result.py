@@ -65,9 +65,9 @@ def tracking_figures(off: NDArray[np.float64], head: NDArray[np.float64], straig
 
 
 def leg_figures(off: NDArray[np.float64], head: NDArray[np.float64], straight: NDArray[np.bool_],
-                leg: NDArray[np.int64], index: int) -> tuple[Tracking]:
-    m = leg == index if len(leg) else np.zeros(0, bool)
-    return (tracking_figures(off[m], head[m], straight[m]),)
+                start: int, stop: int) -> tuple[Tracking]:
+    """Tracking figures of the driving samples ``start:stop`` (one leg's)."""
+    return (tracking_figures(off[start:stop], head[start:stop], straight[start:stop]),)
 
 
 @dataclass(frozen=True)
@@ -221,7 +221,7 @@ class RunResult:
     def build(cls, *, mission: Mission, seed: int, scheme: str, reached: bool, on_road: bool, timed_out: bool,
               sim_time_s: float, distance_m: float, final_error: float, steps: int, calibration: Calibration,
               offsets: NDArray[np.float64], headings: NDArray[np.float64], straight: NDArray[np.bool_],
-              est_err2: NDArray[np.float64], legs: tuple[LegResult, ...], counts: list[dict[str, Any]],
+              est_rms: float, legs: tuple[LegResult, ...], counts: list[dict[str, Any]],
               trace: Trace | None, limit_corrections: int, pid_saturated: int, wall_time_s: float) -> RunResult:
         def total(k: str) -> int:
             return int(sum(c[k] for c in counts))
@@ -233,7 +233,7 @@ class RunResult:
             on_road=bool(on_road), timed_out=timed_out, sim_time_s=sim_time_s, wall_time_s=wall_time_s,
             distance_m=distance_m, steps=steps, final_position_error_m=final_error,
             tracking=tracking_figures(offsets, headings, straight),
-            position_rms_m=float(np.sqrt(est_err2.mean())) if len(est_err2) else 0.0,
+            position_rms_m=est_rms,
             fixes=fixes, scans=total("scans"), no_fix=total("no_fix"),
             fix_rms_m=math.sqrt(fix_err2 / fixes) if fixes else math.nan,
             false_returns=total("false_returns"), false_rejected=total("false_rejected"),

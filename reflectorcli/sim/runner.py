@@ -171,8 +171,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     s_off: list[float] = []     # true cross-track offset, driving steps
     s_head: list[float] = []    # true heading error, driving steps
     s_straight: list[bool] = []
-    s_leg: list[int] = []
-    s_est: list[float] = []     # |estimate - truth| position, every step
+    leg_start: list[int] = []   # index into s_off where each leg's driving samples begin
+    est2 = 0.0                  # sum of squared |estimate - truth| over every step
     n_legs = len(mission.legs)
     leg_counts = [dict(turns=0, fixes=0, scans=0, no_fix=0, false_returns=0, false_rejected=0, false_used=0,
                        mismatch_events=0, slowdowns=0, recalibrations=0, kalman_rejected=0, fix_err2=0.0,
@@ -193,6 +193,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
 
     for li, leg in enumerate(mission.legs):
         lc = leg_counts[li]
+        leg_start.append(len(s_off))
         t_leg0 = t
         d_leg0 = distance
         for straight in leg.straights:
@@ -303,7 +304,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     he += k_comp * dc
                     # ---- scoring (truth)
                     ex, ey = xe - px, ye - py
-                    s_est.append(ex * ex + ey * ey)
+                    est2 += ex * ex + ey * ey
                     if phase == 1:
                         along_t = (px - ax) * cx + (py - ay) * cy
                         off_t = -(px - ax) * cy + (py - ay) * cx
@@ -313,7 +314,6 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             eh = (eh + math.pi) % _TWO_PI - math.pi
                         s_head.append(eh)
                         s_straight.append(_TRANSIENT_M <= along_t <= length - _TRANSIENT_M)
-                        s_leg.append(li)
                         if off_t > half_w or off_t < -half_w:
                             off_road = True
                             lc["on_road"] = False
@@ -408,15 +408,18 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     reached = (not timed_out) and all(lc["reached"] for lc in leg_counts)
     if not mission.legs:
         reached = final_err <= spec.sim.goal_tolerance_m
-    legs = tuple(LegResult.from_counts(leg, lc, *leg_figures(np.asarray(s_off), np.asarray(s_head),
-                                                             np.asarray(s_straight, bool), np.asarray(s_leg), leg.index))
-                 for leg, lc in zip(mission.legs, leg_counts))
+    off_a, head_a, str_a = np.asarray(s_off), np.asarray(s_head), np.asarray(s_straight, bool)
+    bounds = [*leg_start, len(s_off)]
+    legs = tuple(LegResult.from_counts(leg, lc, *leg_figures(off_a, head_a, str_a, bounds[k], bounds[k + 1]))
+                 for k, (leg, lc) in enumerate(zip(mission.legs[:len(leg_start)], leg_counts)))
+    legs += tuple(LegResult.from_counts(leg, lc, *leg_figures(off_a, head_a, str_a, 0, 0))
+                  for leg, lc in zip(mission.legs[len(leg_start):], leg_counts[len(leg_start):]))
     trace = Trace.from_lists(tr) if rec else None
     return RunResult.build(
         mission=mission, seed=seed, scheme=sch, reached=reached, on_road=not off_road, timed_out=timed_out,
         sim_time_s=t, distance_m=distance, final_error=final_err, steps=steps, calibration=calib,
-        offsets=np.asarray(s_off), headings=np.asarray(s_head), straight=np.asarray(s_straight, bool),
-        est_err2=np.asarray(s_est), legs=legs, counts=leg_counts, trace=trace,
+        offsets=off_a, headings=head_a, straight=str_a,
+        est_rms=math.sqrt(est2 / steps) if steps else 0.0, legs=legs, counts=leg_counts, trace=trace,
         limit_corrections=limit.corrections, pid_saturated=pid.saturated,
         wall_time_s=time.perf_counter() - t_wall,
     )

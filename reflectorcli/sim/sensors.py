@@ -217,6 +217,7 @@ class Lidar:
         self.range_noise = float(range_noise)
         self.bearing_noise = float(bearing_noise)
         self.miss_prob = float(miss_prob)
+        self._scales: dict[int, NDArray[np.float64]] = {}
         self.interference = tuple(z for z in interference if z.rate > 0)
         self.outages = tuple(outages)
         self.cell = float(cell)
@@ -381,14 +382,21 @@ class Lidar:
                 d = np.concatenate([d, np.array(f)])
                 truth = np.concatenate([truth, np.full(len(f), -1, dtype=np.int64)])
         m = len(d)
-        e = noise.take(2 * m)
+        e = noise.take(2 * m) * self._noise_scale(m)
         ch, sh = math.cos(heading), math.sin(heading)
         dl = d @ np.array(((ch, -sh), (sh, ch)))  # into the lidar frame
         r = np.hypot(dl[:, 0], dl[:, 1])
-        r += self.range_noise * e[:m]
+        r += e[:m]
         b = np.arctan2(dl[:, 1], dl[:, 0])
-        b += self.bearing_noise * e[m:]
+        b += e[m:]
         return Scan(r, b, truth, n_vis)
+
+    def _noise_scale(self, m: int) -> NDArray[np.float64]:
+        """``[range_noise] * m + [bearing_noise] * m``, cached per size."""
+        sc = self._scales.get(m)
+        if sc is None:
+            sc = self._scales[m] = np.concatenate([np.full(m, self.range_noise), np.full(m, self.bearing_noise)])
+        return sc
 
     def _false_returns(self, x: float, y: float, uniform: Pool) -> list[tuple[float, float]]:
         """Offsets from the lidar of this scan's false returns (few: plain floats)."""
