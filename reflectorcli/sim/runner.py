@@ -184,9 +184,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     noise = step_pool.floats(3 * 8192)
     n_noise = len(noise)
     ni = 0
-    _dt, wb, v_lim, dv_max, w_lim, dw_max, eps, k_rad, bias, lag = vp.packed
-    r_right = (1.0 + eps) * (1.0 + k_rad)
-    r_left = 1.0 + k_rad
+    _dt, wb, v_lim, dv_max, w_lim, dw_max, r_right, r_left, bias, lag = vp.packed
     delta = 0.0
     steps = 0
     events = ""

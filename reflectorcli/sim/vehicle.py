@@ -52,9 +52,12 @@ class VehicleParams:
 
     def __post_init__(self) -> None:
         lag = 1.0 if self.steering_lag <= 0 else -math.expm1(-self.dt / self.steering_lag)
+        # right and left wheel radius over the believed one
+        rr = (1.0 + self.mismatch) * (1.0 + self.radius_error)
+        rl = 1.0 + self.radius_error
         object.__setattr__(self, "packed", (
             self.dt, self.wheel_base, self.max_speed, self.accel * self.dt, self.max_turn_rate,
-            self.turn_accel * self.dt, self.mismatch, self.radius_error, self.heading_bias, lag,
+            self.turn_accel * self.dt, rr, rl, self.heading_bias, lag,
         ))
 
 
@@ -67,10 +70,10 @@ def true_rates(v: float, w: float, params: VehicleParams) -> tuple[float, float]
     >>> round(v, 6), round(w, 6)          # 1 % larger right wheel: 0.02 rad/m to the left
     (1.005, 0.02)
     """
-    _dt, b, _vm, _a, _wm, _al, eps, k, bias, _lag = params.packed
+    _dt, b, _vm, _a, _wm, _al, rr, rl, bias, _lag = params.packed
     half = 0.5 * w * b
-    vr = (v + half) * (1.0 + eps) * (1.0 + k)
-    vl = (v - half) * (1.0 + k)
+    vr = (v + half) * rr
+    vl = (v - half) * rl
     vt = 0.5 * (vr + vl)
     return vt, (vr - vl) / b + bias * vt
 
@@ -88,7 +91,7 @@ def update(t: float, x: State, u: tuple[float, float], params: VehicleParams) ->
     >>> [round(c, 9) for c in x]       # one metre straight ahead, no error
     [1.0, 0.0, 0.0, 1.0, 0.0]
     """
-    dt, b, vmax, dv_max, wmax, dw_max, eps, k, bias, lag = params.packed
+    dt, b, vmax, dv_max, wmax, dw_max, rr, rl, bias, lag = params.packed
     px, py, h, v, w = x
     vc, wc = u
     # speed: clamp the command, then the acceleration
@@ -115,8 +118,8 @@ def update(t: float, x: State, u: tuple[float, float], params: VehicleParams) ->
     w += dw
     # true wheel speeds from the nominal ones
     half = 0.5 * w * b
-    vr = (v + half) * (1.0 + eps) * (1.0 + k)
-    vl = (v - half) * (1.0 + k)
+    vr = (v + half) * rr
+    vl = (v - half) * rl
     vt = 0.5 * (vr + vl)
     wt = (vr - vl) / b + bias * vt
     # exact integration along the arc (midpoint heading, chord length)
