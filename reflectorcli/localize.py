@@ -508,7 +508,7 @@ class Localizer:
         nearest associated reflector ahead on the left (bearing in (0, 90) deg) as A and the nearest
         ahead on the right (bearing in (-90, 0) deg) as B. Refused when either is missing."""
         r = np.asarray(ranges, float).ravel()
-        b = np.asarray(bearings, float).ravel()
+        b = _wrap(np.asarray(bearings, float).ravel())
         f = fix if fix is not None else self.locate(prior, r, b)
         a = f.assoc
         nan3 = np.full((3, 3), np.nan)

@@ -108,6 +108,13 @@ def test_paper_fix_on_a_scan_is_exact(paper):
     assert f.heading == pytest.approx(truth[2], abs=1e-9)
     # A and B are the nearest ahead, left and right: the next grid line's pair
     assert {tuple(lay.xy[k]) for k in f.used} == {(5.5, 0.5), (5.5, -0.5)}
+    # bearings given in [0, 360) degrees mean the same
+    g = loc.paper_fix(truth, r, np.mod(b, 2 * math.pi))
+    assert g.ok and (g.x, g.y, g.heading) == pytest.approx((f.x, f.y, f.heading), abs=1e-9)
+    # nothing on the right ahead: refused with its reason
+    keep = ~((lay.xy[idx, 1] < 0) & (lay.xy[idx, 0] > truth[0]))
+    h = loc.paper_fix(truth, r[keep], b[keep])
+    assert not h.ok and h.reason == "no reflector pair ahead (left and right)"
 
 
 def test_two_reflectors_are_enough(paper):
