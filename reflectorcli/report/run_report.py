@@ -82,7 +82,10 @@ def run_summary(mission: Mission, result: RunResult) -> RenderableType:
                str(result.kalman_rejected), str(result.mismatch_events), str(result.slowdowns),
                str(result.recalibrations))
     est = Text(f"dead-reckoned estimate against truth: RMS {_mm(result.position_rms_m)} mm over {result.steps:,} steps")
-    return Group(head, verdict, calib, tr, lo, est)
+    paper = Text(f"the paper's two-reflector fix on {result.paper_scans} sampled scans: {result.paper_fixes} fixes, "
+                 f"RMS {_mm(result.paper_fix_rms_m)} mm against {_mm(result.full_fix_rms_same_scans_m)} mm for the "
+                 "full fix on the same scans")
+    return Group(head, verdict, calib, tr, lo, est, paper)
 
 
 def write_trace(result: RunResult, path: str | os.PathLike[str]) -> None:

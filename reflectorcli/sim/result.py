@@ -21,6 +21,10 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["Tracking", "LegResult", "RunResult", "Trace", "tracking_figures", "leg_figures"]
 
 
+def _rms(sum2: float, n: int) -> float:
+    return math.sqrt(sum2 / n) if n else math.nan
+
+
 def _r(v: float, nd: int = 6) -> float | None:
     if v is None or not math.isfinite(v):
         return None
@@ -208,6 +212,12 @@ class RunResult:
     recalibrations: int
     limit_corrections: int
     pid_saturated: int
+    #: the paper's two-reflector fix beside the full fix, on every 4th fixed scan: how many
+    #: were tried and succeeded, and both fixes' RMS lidar position error on those scans
+    paper_scans: int
+    paper_fixes: int
+    paper_fix_rms_m: float
+    full_fix_rms_same_scans_m: float
     calibration: Calibration
     legs: tuple[LegResult, ...]
     overrides: tuple[tuple[str, Any], ...]
@@ -240,6 +250,9 @@ class RunResult:
             false_used=total("false_used"), kalman_rejected=total("kalman_rejected"),
             mismatch_events=total("mismatch_events"), slowdowns=total("slowdowns"),
             recalibrations=total("recalibrations"), limit_corrections=limit_corrections,
+            paper_scans=total("paper_scans"), paper_fixes=total("paper_fixes"),
+            paper_fix_rms_m=_rms(sum(c["paper_err2"] for c in counts), total("paper_fixes")),
+            full_fix_rms_same_scans_m=_rms(sum(c["full_err2"] for c in counts), total("paper_fixes")),
             pid_saturated=pid_saturated, calibration=calibration, legs=legs, overrides=mission.overrides,
             trace=trace,
         )
@@ -268,6 +281,8 @@ class RunResult:
                 "false_returns": self.false_returns,
                 "false_used": self.false_used,
                 "kalman_rejected": self.kalman_rejected,
+                "paper_fix": {"scans": self.paper_scans, "fixes": self.paper_fixes,
+                              "rms_m": _r(self.paper_fix_rms_m), "full_fix_rms_m": _r(self.full_fix_rms_same_scans_m)},
             },
             "final_position_error_m": _r(self.final_position_error_m),
             "ok": self.ok,

@@ -38,6 +38,8 @@ _STOP_TOL = 0.002
 _CREEP = 0.03
 #: a straight's first and last metre are transients (after a turn, braking): not "on straights"
 _TRANSIENT_M = 1.0
+#: every this many fixed scans, the paper's two-reflector fix is computed beside the full fix
+_PAPER_EVERY = 4
 
 
 def resolve_scheme(mission: Mission, scheme: str | None) -> str:
@@ -138,6 +140,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     g_fix = ls.fix_gain
     t_max = time_limit(mission)
     has_false = bool(lidar.interference)
+    paper_k = 0
 
     handler = MismatchHandler(threshold=ls.mismatch_threshold_m, slow_speed=v_slow,
                               max_fix_std=ls.max_fix_std_m, mount_x=mx)
@@ -176,6 +179,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     n_legs = len(mission.legs)
     leg_counts = [dict(turns=0, fixes=0, scans=0, no_fix=0, false_returns=0, false_rejected=0, false_used=0,
                        mismatch_events=0, slowdowns=0, recalibrations=0, kalman_rejected=0, fix_err2=0.0,
+                       paper_scans=0, paper_fixes=0, paper_err2=0.0, full_err2=0.0,
                        distance=0.0, time=0.0, final_error=math.nan, reached=False, on_road=True)
                   for _ in range(n_legs)]
     off_road = False
@@ -332,6 +336,17 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             used_false = int((fix.assoc[false_mask] >= 0).sum()) if len(fix.assoc) == len(sc.truth) else 0
                             lc["false_used"] += used_false
                             lc["false_rejected"] += n_false - used_false
+                        if fix.ok:
+                            paper_k += 1
+                            if paper_k >= _PAPER_EVERY:
+                                # the paper's own two-reflector fix on the same scan, for comparison
+                                paper_k = 0
+                                pf = loc.paper_fix(None, sc.ranges, sc.bearings, fix=fix)
+                                lc["paper_scans"] += 1
+                                if pf.ok:
+                                    lc["paper_fixes"] += 1
+                                    lc["paper_err2"] += (pf.x - lx) ** 2 + (pf.y - ly) ** 2
+                                    lc["full_err2"] += (fix.x - lx) ** 2 + (fix.y - ly) ** 2
                         e_pre = -(xe - ax) * cy + (ye - ay) * cx
                         h_pre = he
                         dec = handler.decide(fix, (xe, ye, he), v)
