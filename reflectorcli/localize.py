@@ -72,7 +72,6 @@ _OK, _FEW, _AMBIG, _CHI2, _PRIOR = range(5)
 #: Significance of the chi-square tests (per-detection gating and whole-fix consistency).
 _ALPHA = 1e-3
 _TWO_PI = 2.0 * math.pi
-_EYE3 = np.eye(3)
 
 
 @dataclass(frozen=True)
@@ -619,7 +618,7 @@ class Localizer:
         g[:, 1] = -(ger * dy + geb * dx).sum(1)
         g[:, 2] = -(wb * eb).sum(1)
         ok = H[:, 2, 2] >= 2.0 / self.bearing_std**2 * (1 - 1e-9)  # two or more detections used
-        step = np.einsum("sij,sj->si", _inv3(H, ok), g)
+        step = (_inv3(H, ok) @ g[:, :, None])[:, :, 0]
         step = np.where(np.isfinite(step), step, 0.0)
         return p + step, H, z
 
@@ -687,15 +686,24 @@ def _procrustes(px: NDArray[np.float64], py: NDArray[np.float64], qx: NDArray[np
     return np.where(ok[:, None], out, fallback)
 
 
+def _inv3_one(h: list[list[float]], ok: bool) -> NDArray[np.float64]:
+    (a, b, c), (_, d, e), (_, _, f) = h
+    A = d * f - e * e
+    B = c * e - b * f
+    C = b * e - c * d
+    det = a * A + b * B + c * C
+    if not ok or not math.isfinite(det) or abs(det) <= 1e-12 * (abs(a * d * f) + 1e-300):
+        return np.full((3, 3), np.nan)
+    k = 1.0 / det
+    D, E, F = (a * f - c * c) * k, (b * c - a * e) * k, (a * d - b * b) * k
+    return np.array([[A * k, B * k, C * k], [B * k, D, E], [C * k, E, F]])
+
+
 def _inv3(H: NDArray[np.float64], ok: NDArray[np.bool_]) -> NDArray[np.float64]:
     """Inverses of symmetric 3x3 matrices by the adjugate (vectorised; NaN where not ``ok`` or
     singular) - much cheaper than a batched LAPACK call for the tiny sizes here."""
-    if len(H) <= 16:  # few matrices: one LAPACK call beats two dozen tiny numpy operations
-        det = np.linalg.det(H)
-        scale = np.abs(H[:, 0, 0] * H[:, 1, 1] * H[:, 2, 2]) + 1e-300
-        good = ok & np.isfinite(det) & (np.abs(det) > 1e-12 * scale)
-        inv = np.linalg.inv(np.where(good[:, None, None], H, _EYE3))
-        return np.where(good[:, None, None], inv, np.nan)
+    if len(H) == 1:  # one scan (the simulator's case): plain floats beat any numpy call
+        return _inv3_one(H[0].tolist(), bool(ok[0]))[None]
     a, b, c = H[:, 0, 0], H[:, 0, 1], H[:, 0, 2]
     d, e, f = H[:, 1, 1], H[:, 1, 2], H[:, 2, 2]
     A = d * f - e * e
