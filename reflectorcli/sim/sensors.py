@@ -167,12 +167,15 @@ class Scan:
 
 
 class _Cell:
-    __slots__ = ("cand", "xy", "pair_c", "pair_planes", "near", "pairs")
+    __slots__ = ("cand", "xy", "xs", "ys", "pair_c", "pair_planes", "near", "pairs")
 
     def __init__(self, cand: NDArray[np.int64], xy: NDArray[np.float64], pair_c: NDArray[np.int64],
                  pair_planes: NDArray[np.float64], near: bool = True) -> None:
         self.cand = cand
         self.xy = xy
+        # 1-D coordinate arrays: boolean selection on them is ten times faster than on (n, 2)
+        self.xs = np.ascontiguousarray(xy[:, 0])
+        self.ys = np.ascontiguousarray(xy[:, 1])
         self.pair_c = pair_c
         self.pair_planes = pair_planes
         #: some reflector may be closer than the minimum range from somewhere in the cell
@@ -296,17 +299,20 @@ class Lidar:
     def visible(self, x: float, y: float) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """Reflectors visible from the lidar at ``(x, y)``: indices and offsets ``(n, 2)`` (map frame)."""
         cell = self._lookup(x, y)
-        d, ok = self._in_reach(cell, x, y)
+        dx, dy, ok = self._in_reach(cell, x, y)
         self._line_of_sight(cell, x, y, ok)
-        return cell.cand[ok], d[ok]
+        return cell.cand[ok], np.stack([dx[ok], dy[ok]], axis=1)
 
-    def _in_reach(self, cell: _Cell, x: float, y: float) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        d = cell.xy - np.array((x, y))
-        r2 = np.einsum("ij,ij->i", d, d)
+    def _in_reach(self, cell: _Cell, x: float, y: float
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        dx = cell.xs - x
+        dy = cell.ys - y
+        r2 = dx * dx
+        r2 += dy * dy
         ok = r2 <= self.reach2
         if cell.near:  # a reflector can be closer than the minimum range only in some cells
             ok &= r2 >= self.min2
-        return d, ok
+        return dx, dy, ok
 
     def _line_of_sight(self, cell: _Cell, x: float, y: float, ok: NDArray[np.bool_]) -> None:
         pairs = cell.pairs
@@ -361,33 +367,35 @@ class Lidar:
         """
         if self.outages and any(z.contains(x, y) for z in self.outages):
             idx = np.zeros(0, dtype=np.int64)
-            d = np.zeros((0, 2))
+            dx = dy = np.zeros(0)
             n_vis = 0
         else:
             cell = self._lookup(x, y)
-            d, ok = self._in_reach(cell, x, y)
+            dx, dy, ok = self._in_reach(cell, x, y)
             self._line_of_sight(cell, x, y, ok)
             if self.miss_prob > 0:
                 n_vis = int(np.count_nonzero(ok))
                 ok &= uniform.take(len(ok)) >= self.miss_prob
             else:
                 n_vis = -1
-            idx, d = cell.cand[ok], d[ok]
+            idx, dx, dy = cell.cand[ok], dx[ok], dy[ok]
             if n_vis < 0:
                 n_vis = len(idx)
         truth = idx
         if self.interference:
             f = self._false_returns(x, y, uniform)
             if f:
-                d = np.concatenate([d, np.array(f)])
+                fa = np.array(f)
+                dx = np.concatenate([dx, fa[:, 0]])
+                dy = np.concatenate([dy, fa[:, 1]])
                 truth = np.concatenate([truth, np.full(len(f), -1, dtype=np.int64)])
-        m = len(d)
+        m = len(dx)
         e = noise.take(2 * m) * self._noise_scale(m)
         ch, sh = math.cos(heading), math.sin(heading)
-        dl = d @ np.array(((ch, -sh), (sh, ch)))  # into the lidar frame
-        r = np.hypot(dl[:, 0], dl[:, 1])
+        r = np.hypot(dx, dy)
         r += e[:m]
-        b = np.arctan2(dl[:, 1], dl[:, 0])
+        # bearing in the lidar frame: rotate the offsets by -heading (no wrapping needed)
+        b = np.arctan2(ch * dy - sh * dx, ch * dx + sh * dy)
         b += e[m:]
         return Scan(r, b, truth, n_vis)
 
