@@ -183,6 +183,29 @@ def main() -> None:
               f"({len(paper):,} fixed scans with a left and right reflector ahead); "
               f"{math.sqrt(np.mean(paper ** 2)) / rms:.1f}x the least-squares error")
 
+    # robustness: worse priors, more false returns (the association margin of METHOD.md §7)
+    sub = list(range(0, len(poses), max(1, len(poses) // 100)))
+    for perr, herr, nf in ((0.25, 2.0, 2), (0.05, 0.5, 10)):
+        n = ok_n = far = used_false = 0
+        sq = []
+        for i in sub:
+            for _ in range(5):
+                r, b, t = simulate_detections(lay.xy, poses[i], rng, range_std_m=sr, bearing_std_rad=sb,
+                                              max_range_m=li.max_range, miss_prob=0.1, n_false=nf, visible=masks[i])
+                d = rng.normal(0, 1, 2)
+                prior = poses[i] + np.r_[d * perr / np.hypot(*d), math.radians(herr) * rng.choice([-1, 1])]
+                f = loc.locate(prior, r, b)
+                n += 1
+                if f.ok:
+                    ok_n += 1
+                    e = math.hypot(f.x - poses[i][0], f.y - poses[i][1])
+                    sq.append(e * e)
+                    far += e > 0.01
+                    used_false += int(((f.assoc >= 0) & (f.assoc != t)).any())
+        print(f"robustness    : prior off {perr:g} m and {herr:g} deg, {nf} false returns: {ok_n / n * 100:.1f} % fixed, "
+              f"RMS {math.sqrt(np.mean(sq)) * 1e3:.2f} mm, {far} fixes > 1 cm off, {used_false} using a false return "
+              f"({n} scans)")
+
     # ------------------------------------------------------------------ real bags
     print("\n== 2. real bags (reflector-centre distance, median over frames)")
     if BAGS.is_dir():
