@@ -260,7 +260,8 @@ def fisher_information(pose: ArrayLike, reflectors_xy: ArrayLike, range_std_m: f
     r = np.sqrt(r2)
     jr = np.stack([-dx / r, -dy / r, np.zeros_like(r)], 1)
     jb = np.stack([dy / r2, -dx / r2, -np.ones_like(r)], 1)
-    return jr.T @ jr / range_std_m**2 + jb.T @ jb / bearing_std_rad**2
+    info: NDArray[np.float64] = jr.T @ jr / range_std_m**2 + jb.T @ jb / bearing_std_rad**2
+    return info
 
 
 class Localizer:

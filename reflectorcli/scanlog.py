@@ -356,11 +356,11 @@ def read_bag(path: str | os.PathLike[str], *, topic: str | None = None) -> list[
                                         hint=f"did you mean '{guess}'?" if guess else "topics: " + ", ".join(topics))
             conns = [c for c in scans if c.topic == topic]
             for conn, stamp, raw in reader.messages(connections=conns):
-                m = reader.deserialize(raw, conn.msgtype)
-                rng = np.asarray(m.ranges, float)
+                m: Any = reader.deserialize(raw, conn.msgtype)
+                rng = np.asarray(m.ranges, np.float64)
                 n = len(rng)
-                ang = float(m.angle_min) + float(m.angle_increment) * np.arange(n)
-                inten = np.asarray(m.intensities, float)
+                ang = float(m.angle_min) + float(m.angle_increment) * np.arange(n, dtype=np.float64)
+                inten = np.asarray(m.intensities, np.float64)
                 if len(inten) != n:
                     inten = np.full(n, np.nan)
                 hs = m.header.stamp
@@ -392,11 +392,11 @@ def read_csv(path: str | os.PathLike[str]) -> list[LaserFrame]:
         raise InputError.single(file, "CSV log is empty", hint=hint)
     header = [h.strip() for h in next(csv.reader([lines[head_no]]))]
     issues: list[Issue] = []
-    for col in CSV_COLUMNS:
-        if col not in header:
-            guess = did_you_mean(col, header)
-            issues.append(Issue(file, head_no + 1, "header", f"missing column '{col}'",
-                                f"did you mean to name '{guess}' '{col}'?" if guess else hint))
+    for name in CSV_COLUMNS:
+        if name not in header:
+            guess = did_you_mean(name, header)
+            issues.append(Issue(file, head_no + 1, "header", f"missing column '{name}'",
+                                f"did you mean to name '{guess}' '{name}'?" if guess else hint))
     for h in header:
         if h not in (*CSV_COLUMNS, "frame", "t_s"):
             guess = did_you_mean(h, (*CSV_COLUMNS, "frame", "t_s"))
