@@ -107,7 +107,10 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out) -> Non
             err.print(f"[yellow]warning:[/yellow] {far:,} of {len(sp):,} reflectors are more than {LONG_TIE_M:.0f} m "
                       f"from their nearest reference point (farthest {np.nanmax(sp.tie_dist[:, 0]):.1f} m): too far "
                       "for a tape; add surveyed marks (columns, wall marks) under `references:` in the map")
-    written = write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
+    try:
+        written = write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
+    except OSError as exc:
+        raise UsageError(f"cannot write the sheets into '{output_dir}': {exc.strerror or exc}") from None
     if json_out:
         emit_json({
             "map": plan.map_name,
@@ -138,7 +141,10 @@ def _run_check(topo, plan, measured_path, tolerance_m, write_layout_path, json_o
     result = compare_as_built(plan, measured, tolerance=tolerance_m)
     as_built = None
     if write_layout_path is not None:
-        as_built = write_as_built_layout(topo, result, write_layout_path)
+        try:
+            as_built = write_as_built_layout(topo, result, write_layout_path)
+        except OSError as exc:
+            raise UsageError(f"cannot write the as-built layout '{write_layout_path}': {exc.strerror or exc}") from None
     if json_out:
         obj = result.to_json_dict()
         if as_built is not None:
