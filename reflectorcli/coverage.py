@@ -827,11 +827,23 @@ def _count(vis: _Vis, segs: _Segs, m: float) -> _Counts:
     pos = np.concatenate([s0, s1, np.zeros(n_chan), segs.length[all_c // 4]])
     d = np.concatenate([np.ones(len(chan), np.int64), -np.ones(len(chan), np.int64),
                         np.zeros(2 * n_chan, np.int64)])
-    order = np.lexsort((pos, c))
+    order = _sort_by_group(c, pos)
     c, pos, d = c[order], pos[order], d[order]
     cnt = np.cumsum(d)
     k = np.flatnonzero((c[:-1] == c[1:]) & (pos[1:] > pos[:-1]))
     return _Counts(c[k], pos[k], pos[k + 1], cnt[k])
+
+
+def _sort_by_group(group: NDArray[np.int64], pos: NDArray[np.float64]) -> NDArray[np.int64]:
+    """Order by (group, pos): one float key when it resolves positions to a nanometre (3x
+    faster than a two-key lexsort), else the lexsort."""
+    if not len(pos):
+        return np.zeros(0, dtype=np.int64)
+    lo = float(pos.min())
+    width = 2.0 ** math.ceil(math.log2(max(float(pos.max()) - lo, 1e-9) + 1.0))
+    if float(group.max()) * width * 2.3e-16 > 1e-9:
+        return np.lexsort((pos, group))
+    return np.argsort(group * width + (pos - lo), kind="stable")
 
 
 def _runs(chan: NDArray[np.int64], s0: NDArray[np.float64], s1: NDArray[np.float64],
@@ -841,7 +853,9 @@ def _runs(chan: NDArray[np.int64], s0: NDArray[np.float64], s1: NDArray[np.float
     if not len(k):
         return np.zeros(0, np.int64), np.zeros(0), np.zeros(0)
     c, a, b = chan[k], s0[k], s1[k]
-    join = np.concatenate([[False], (c[1:] == c[:-1]) & (a[1:] <= b[:-1] + 1e-12)])
+    # failing stretches separated by a passing sliver shorter than MIN_GAP_M (floating-point
+    # noise where one reflector enters view exactly where another leaves) are one gap
+    join = np.concatenate([[False], (c[1:] == c[:-1]) & (a[1:] <= b[:-1] + MIN_GAP_M)])
     start = np.flatnonzero(~join)
     return c[start], a[start], np.maximum.reduceat(b, start)
 
