@@ -413,3 +413,28 @@ def random_scatter(seed: int):
 def test_scattered_reflectors_and_odd_obstacles_agree_with_brute_force(seed: int):
     topo, lay = random_scatter(seed)
     assert_agrees(topo, lay)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_reversing_a_road_swaps_directions(seed: int):
+    """Invariant: a road drawn the other way round has the same gaps with + and - swapped."""
+    topo, lay = random_map(seed)
+    res = check_coverage(topo, lay)
+    rev_roads = []
+    for road in topo.roads:
+        pts = [list(p) for p in reversed(road.points)]
+        rev_roads.append({"id": road.id, "points": pts, "width_m": road.width})
+    spec = topo_from({"grid": {"spacing_m": topo.lattice.spacing}, "road_width_m": topo.road_width, "roads": rev_roads,
+                      "obstacles": [{"id": o.id, "kind": o.kind,
+                                     "polygon": [list(c) for c in o.polygon.exterior.coords[:-1]]} for o in topo.obstacles],
+                      "reflectors": {"diameter_m": topo.reflectors.diameter, "setback_m": topo.reflectors.setback},
+                      "lidar": {"max_range_m": topo.lidar.max_range, "min_range_m": topo.lidar.min_range,
+                                "resolution_deg": math.degrees(topo.lidar.resolution), "mount_x_m": topo.lidar.mount_x}})
+    rev = check_coverage(spec, lay)
+    length = {r.id: r.length for r in topo.roads}
+    swap = {"+": "-", "-": "+"}
+    want = sorted((g.road, swap[g.direction], g.reason, round(length[g.road] - g.s_start, 6), round(length[g.road] - g.s_end, 6))
+                  for g in res.gaps if g.reason != "geometry")
+    got = sorted((g.road, g.direction, g.reason, round(g.s_start, 6), round(g.s_end, 6))
+                 for g in rev.gaps if g.reason != "geometry")
+    assert got == want
