@@ -123,3 +123,18 @@ def test_pools_are_deterministic_across_refills():
     assert len(xs) == sum(sizes) and np.array_equal(xs, ys)
     c = Pool(np.random.default_rng(8), block=10)
     assert not np.array_equal(xs, np.concatenate([c.take(n) for n in sizes]))
+
+
+def test_slab_test_agrees_with_cyrus_beck_on_rectangles():
+    from reflectorcli.sim.sensors import rects_blocked
+
+    rng = np.random.default_rng(4)
+    box = (1.0, 0.0, 2.0, 1.0)
+    planes = np.repeat(convex_pieces([shapely.box(*box)]), 2000, axis=0)
+    # endpoints on a coarse grid, so that edge-touching and axis-parallel rays are frequent
+    q = rng.integers(-2, 9, size=(2000, 2)) * 0.5
+    for px, py in ((0.0, 0.5), (0.0, 0.0), (1.5, -1.0), (3.0, 1.0)):
+        a = rects_blocked(px, py, q[:, 0], q[:, 1], *(np.full(2000, v) for v in box))
+        b = segments_blocked(np.full(2000, px), np.full(2000, py), q[:, 0], q[:, 1], planes)
+        assert np.array_equal(a, b)
+        assert a.any() and not a.all()

@@ -30,7 +30,7 @@ import shapely
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-__all__ = ["Pool", "convex_pieces", "segments_blocked", "Zone", "Lidar", "Scan"]
+__all__ = ["Pool", "convex_pieces", "segments_blocked", "rects_blocked", "Zone", "Lidar", "Scan"]
 
 _EPS_T = 1e-9
 
@@ -115,7 +115,7 @@ def segments_blocked(px: NDArray[np.float64], py: NDArray[np.float64], qx: NDArr
 
     >>> sq = convex_pieces([shapely.box(1, -1, 2, 1)])
     >>> z = np.zeros(2)
-    >>> segments_blocked(z, z, np.array([3.0, 3.0]), np.array([0.0, 2.0]), np.repeat(sq, 2, axis=0))
+    >>> segments_blocked(z, z, np.array([3.0, 3.0]), np.array([0.0, 4.0]), np.repeat(sq, 2, axis=0))
     array([ True, False])
     """
     nx, ny, c = planes[..., 0], planes[..., 1], planes[..., 2]
@@ -129,6 +129,36 @@ def segments_blocked(px: NDArray[np.float64], py: NDArray[np.float64], qx: NDArr
     outside = (parallel & (num <= 1e-12)).any(axis=1)
     enter = np.where(denom < -1e-15, t, -np.inf).max(axis=1)
     leave = np.where(denom > 1e-15, t, np.inf).min(axis=1)
+    t0 = np.maximum(enter, 0.0)
+    t1 = np.minimum(leave, 1.0)
+    return (~outside) & (t1 - t0 > _EPS_T) & (enter < 1.0 - _EPS_T) & (leave > _EPS_T)
+
+
+def rects_blocked(px: float, py: float, qx: NDArray[np.float64], qy: NDArray[np.float64],
+                  x0: NDArray[np.float64], y0: NDArray[np.float64], x1: NDArray[np.float64],
+                  y1: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """:func:`segments_blocked` for axis-parallel rectangles and one start point (slab test).
+
+    Same rule: the segment must pass through the interior; touching or ending on an edge does
+    not block.
+
+    >>> bool(rects_blocked(0.0, 0.5, np.array([3.0]), np.array([0.5]), np.array([1.0]), np.array([0.0]),
+    ...                    np.array([2.0]), np.array([1.0]))[0])
+    True
+    """
+    dx = qx - px
+    dy = qy - py
+    par_x = np.abs(dx) < 1e-15
+    par_y = np.abs(dy) < 1e-15
+    sdx = np.where(par_x, 1.0, dx)
+    sdy = np.where(par_y, 1.0, dy)
+    ta = (x0 - px) / sdx
+    tb = (x1 - px) / sdx
+    tc = (y0 - py) / sdy
+    td = (y1 - py) / sdy
+    enter = np.maximum(np.where(par_x, -np.inf, np.minimum(ta, tb)), np.where(par_y, -np.inf, np.minimum(tc, td)))
+    leave = np.minimum(np.where(par_x, np.inf, np.maximum(ta, tb)), np.where(par_y, np.inf, np.maximum(tc, td)))
+    outside = (par_x & ((px <= x0 + 1e-12) | (px >= x1 - 1e-12))) | (par_y & ((py <= y0 + 1e-12) | (py >= y1 - 1e-12)))
     t0 = np.maximum(enter, 0.0)
     t1 = np.minimum(leave, 1.0)
     return (~outside) & (t1 - t0 > _EPS_T) & (enter < 1.0 - _EPS_T) & (leave > _EPS_T)
@@ -182,11 +212,13 @@ class _Cell:
         self.near = near
         #: per uncertain pair, as plain floats for the scalar test: (candidate, ((nx, ny, c, n.q), ...))
         self.pairs: list[tuple[int, tuple[tuple[float, float, float, float], ...]]] = []
-        for k, ci in enumerate(pair_c.tolist()):
-            qx, qy = float(xy[ci, 0]), float(xy[ci, 1])
-            planes = tuple((float(a), float(b), float(c), float(a * qx + b * qy))
-                           for a, b, c in pair_planes[k].tolist() if a != 0.0 or b != 0.0)
-            self.pairs.append((ci, planes))
+        if len(pair_c):
+            q = xy[pair_c]
+            nq = pair_planes[:, :, 0] * q[:, 0, None] + pair_planes[:, :, 1] * q[:, 1, None]
+            live = (pair_planes[:, :, 0] != 0.0) | (pair_planes[:, :, 1] != 0.0)
+            rows = np.concatenate([pair_planes, nq[:, :, None]], axis=2).tolist()
+            for ci, planes, keep in zip(pair_c.tolist(), rows, live.tolist()):
+                self.pairs.append((ci, tuple(tuple(pl) for pl, k in zip(planes, keep) if k)))
 
 
 class Lidar:
@@ -231,6 +263,10 @@ class Lidar:
             lo[k], hi[k] = poly[:2], poly[2:]
         self.piece_lo, self.piece_hi = lo, hi
         self.piece_vertices = _piece_vertices(obstacles)
+        # a piece is an axis-parallel rectangle when its four half-planes are the box's
+        self.piece_is_rect = np.array([
+            bool(np.allclose(np.abs(pl[:, :2]), [[1, 0], [1, 0], [0, 1], [0, 1]])) for pl in self.planes
+        ], dtype=bool).reshape(-1)
         self._tree = cKDTree(self.xy) if len(self.xy) else None
         shared = cells if cells is not None else {}
         key = (self.reach, self.min_range, self.cell, len(self.xy), len(self.planes))
@@ -256,15 +292,31 @@ class Lidar:
             bx1 = np.maximum(pts[:, 0], x0 + c)[:, None]
             by0 = np.minimum(pts[:, 1], y0)[:, None]
             by1 = np.maximum(pts[:, 1], y0 + c)[:, None]
-            touch = ((self.piece_lo[None, :, 0] < bx1) & (self.piece_hi[None, :, 0] > bx0)
-                     & (self.piece_lo[None, :, 1] < by1) & (self.piece_hi[None, :, 1] > by0))
+            # only pieces within reach of the cell can lie between it and a candidate
+            gx = np.maximum(np.maximum(self.piece_lo[:, 0] - (x0 + c), x0 - self.piece_hi[:, 0]), 0.0)
+            gy = np.maximum(np.maximum(self.piece_lo[:, 1] - (y0 + c), y0 - self.piece_hi[:, 1]), 0.0)
+            near_k = np.flatnonzero(gx * gx + gy * gy <= (self.reach + 1e-6) ** 2)
+            lo_n, hi_n = self.piece_lo[near_k], self.piece_hi[near_k]
+            touch = ((lo_n[None, :, 0] < bx1) & (hi_n[None, :, 0] > bx0)
+                     & (lo_n[None, :, 1] < by1) & (hi_n[None, :, 1] > by0))
             pc, pk = np.nonzero(touch)
+            pk = near_k[pk]
             corners = np.array([(x0, y0), (x0 + c, y0), (x0 + c, y0 + c), (x0, y0 + c)])
             qx, qy = pts[pc, 0], pts[pc, 1]
-            planes = self.planes[pk]
             n = len(pc)
-            from_corner = np.stack([segments_blocked(np.full(n, ax), np.full(n, ay), qx, qy, planes)
-                                    for ax, ay in corners])
+            from_corner = np.zeros((4, n), dtype=bool)
+            rect = self.piece_is_rect[pk]
+            if rect.any():  # rectangles (the usual shelves, walls, columns): the cheaper slab test
+                ri = np.flatnonzero(rect)
+                lo, hi = self.piece_lo[pk[ri]], self.piece_hi[pk[ri]]
+                for k, (ax, ay) in enumerate(corners):
+                    from_corner[k, ri] = rects_blocked(ax, ay, qx[ri], qy[ri], lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1])
+            if not rect.all():
+                gi = np.flatnonzero(~rect)
+                planes = self.planes[pk[gi]]
+                m = len(gi)
+                for k, (ax, ay) in enumerate(corners):
+                    from_corner[k, gi] = segments_blocked(np.full(m, ax), np.full(m, ay), qx[gi], qy[gi], planes)
             # hidden from all four corners by one convex piece -> hidden from the whole cell
             hidden_all = from_corner.all(axis=0)
             # a piece that cuts no corner ray, does not overlap the cell and has no vertex inside
