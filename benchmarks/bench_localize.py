@@ -272,9 +272,22 @@ def main() -> None:
             cpu.append(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime)
         tc, cc = statistics.median(wall), statistics.median(cpu)
         nfix = len(json.loads(proc.stdout)["fixes"]) if proc.stdout else 0
+        # the same command on one scan: start-up, imports and layout loading, to subtract
+        one_path = Path(tmp) / "one.json"
+        one_path.write_text(json.dumps({"scans": doc["scans"][:1]}))
+        exe1 = [a if a != str(scans_path) else str(one_path) for a in exe]
+        cpu1 = []
+        for _ in range(args.repeats):
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            subprocess.run(exe1, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu1.append(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime)
+        c_one = statistics.median(cpu1)
         print(f"reflectorcli locate --json: {len(scans) / cc:,.0f} scans/s per CPU second end to end "
               f"({cc:.2f} s CPU, {tc:.2f} s wall for {nfix:,} scans incl. startup, layout and JSON; "
               f"exit {proc.returncode})")
+        print(f"  of which start-up + layout {c_one:.2f} s CPU; beyond it {(len(scans) - 1) / max(cc - c_one, 1e-9):,.0f} "
+              "scans/s per CPU second (JSON in, fixes, JSON out)")
 
 
 if __name__ == "__main__":
