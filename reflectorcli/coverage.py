@@ -614,7 +614,7 @@ def _visibility(xy: NDArray[np.float64], segs: _Segs, parts: ConvexParts, m: flo
 
     env_a = np.where(has_lo, lo_a, hi_a)
     env_b = np.where(has_hi, hi_b, lo_b)
-    sp, s_lo, s_hi = _shadows(xy, segs, parts, si, ri, t_r, h, env_a, env_b)
+    sp, s_lo, s_hi = _shadows(xy, segs, parts, si, ri, t_r, h, env_a, env_b, report)
     report("visibility", 0.45)
 
     # a piece inside one shadow is hidden whole; only pieces partly shadowed need the sweep
@@ -646,9 +646,8 @@ def _visibility(xy: NDArray[np.float64], segs: _Segs, parts: ConvexParts, m: flo
 
 def _shadows(xy: NDArray[np.float64], segs: _Segs, parts: ConvexParts, si: NDArray[np.int64],
              ri: NDArray[np.int64], t_r: NDArray[np.float64], h: NDArray[np.float64],
-             env_a: NDArray[np.float64], env_b: NDArray[np.float64]) -> tuple[NDArray[np.int64],
-                                                                               NDArray[np.float64],
-                                                                               NDArray[np.float64]]:
+             env_a: NDArray[np.float64], env_b: NDArray[np.float64],
+             report: Progress | None = None) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
     """Shadow intervals ``(pair, lo, hi)`` (open, clipped to the pair's sight range).
 
     Works per segment in its frame (``tau`` along, lateral offset across). Candidate parts are
@@ -668,7 +667,11 @@ def _shadows(xy: NDArray[np.float64], segs: _Segs, parts: ConvexParts, si: NDArr
     hi_y = np.maximum(h, 0.0)
     out_p, out_lo, out_hi = [], [], []
     bounds = np.searchsorted(si, np.arange(len(segs.length) + 1))
-    for s in range(len(segs.length)):
+    n_seg = len(segs.length)
+    every = max(1, n_seg // 20)
+    for s in range(n_seg):
+        if report is not None and s % every == 0:
+            report("visibility", 0.15 + 0.3 * s / n_seg)
         k0, k1 = int(bounds[s]), int(bounds[s + 1])
         if k0 == k1:
             continue

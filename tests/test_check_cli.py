@@ -174,3 +174,21 @@ def test_empty_layout_fails_everywhere(tmp_path):
     assert obj["reflectors"] == 0 and not obj["pass"]
     assert obj["worst_position_std_m"] is None and obj["association_margin_m"] is None
     assert {g["reason"] for g in obj["gaps"]} == {"ahead", "total"}
+
+
+def test_progress_bar_goes_to_stderr_only(monkeypatch):
+    from reflectorcli.cli import check as check_mod
+
+    calls = []
+    real = check_mod._LazyProgress.__call__
+
+    def spy(self, stage, fraction):
+        self.delay_s = 0.0  # show it at once, as on a map that takes more than a second
+        calls.append(stage)
+        real(self, stage, fraction)
+
+    monkeypatch.setattr(check_mod._LazyProgress, "__call__", spy)
+    res = run_cli("check", DATA / "column-gap.yaml", "--json")
+    assert res.exit_code == 1
+    check_shape(json.loads(res.stdout))  # stdout is still exactly one JSON object
+    assert {"layout", "visibility", "geometry"} <= set(calls)
