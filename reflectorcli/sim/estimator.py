@@ -23,7 +23,7 @@ import numpy as np
 
 from ..localize import Fix, Localizer
 
-__all__ = ["Calibration", "calibrate", "FixDecision", "MismatchHandler", "TrackingLocalizer", "wrap"]
+__all__ = ["Calibration", "calibrate", "FixDecision", "MismatchHandler", "TrackFix", "TrackingLocalizer", "wrap"]
 
 
 def wrap(a: float) -> float:
@@ -136,7 +136,7 @@ class MismatchHandler:
         self.slowdowns = 0
         self.recalibrations = 0
 
-    def decide(self, fix: Fix, est: tuple[float, float, float], speed: float) -> FixDecision:
+    def decide(self, fix: Fix | TrackFix, est: tuple[float, float, float], speed: float) -> FixDecision:
         """Judge ``fix`` (lidar pose) against the estimate ``est`` (reference point) at ``speed``."""
         if not fix.ok or not (fix.std_m <= self.max_fix_std):
             return FixDecision("none")
@@ -198,7 +198,8 @@ class TrackingLocalizer:
         self.full_calls = 0
         self._grid = _GateGrid(self.xy, self.gate)
 
-    def locate(self, prior: tuple[float, float, float], ranges: np.ndarray, bearings: np.ndarray) -> Fix:
+    def locate(self, prior: tuple[float, float, float], ranges: np.ndarray, bearings: np.ndarray
+               ) -> Fix | TrackFix:
         """Same contract as :meth:`Localizer.locate` (lidar pose prior, ranges, bearings)."""
         fix = self._fast(prior, ranges, bearings) if self._grid.ok else None
         if fix is None:
@@ -207,7 +208,7 @@ class TrackingLocalizer:
         self.fast += 1
         return fix
 
-    def _fast(self, prior: tuple[float, float, float], r: np.ndarray, b: np.ndarray) -> Fix | None:
+    def _fast(self, prior: tuple[float, float, float], r: np.ndarray, b: np.ndarray) -> TrackFix | None:
         # Plain floats on purpose: for a dozen detections a scalar loop beats two dozen numpy
         # calls, each of which costs about a microsecond whatever its size.
         n = len(r)
@@ -301,14 +302,55 @@ class TrackingLocalizer:
         i11 = (W * e - a * a) / det_t
         i12 = -(c_ * W) / det_t
         i22 = (W * W) / det_t
-        cov = np.array([[i00, i01, i02], [i01, i11, i12], [i02, i12, i22]])
         tr = i00 + i11
         lam = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - (i00 * i11 - i01 * i01), 0.0))
-        idx = np.array(refl, dtype=np.int64)
-        assoc = np.full(n, -1, dtype=np.int64)
-        assoc[det] = idx
-        return Fix(True, tx, ty, (th + math.pi) % (2 * math.pi) - math.pi, cov, math.sqrt(max(lam, 0.0)),
-                   idx, n - nm, "", assoc, chi2, 2 * nm - 3)
+        return TrackFix(tx, ty, (th + math.pi) % (2 * math.pi) - math.pi, (i00, i01, i02, i11, i12, i22),
+                        math.sqrt(max(lam, 0.0)), refl, det, n, chi2)
+
+
+class TrackFix:
+    """A fix from :class:`TrackingLocalizer`'s fast path: the attributes of
+    :class:`~reflectorcli.localize.Fix`, with the arrays (``cov``, ``used``, ``assoc``) built only
+    when asked for (most scans never need them, and building them costs more than the fit)."""
+
+    __slots__ = ("x", "y", "heading", "std_m", "chi2", "dof", "rejected", "_c", "_refl", "_det", "_n")
+    ok = True
+    reason = ""
+
+    def __init__(self, x: float, y: float, heading: float, c: tuple[float, ...], std_m: float,
+                 refl: list[int], det: list[int], n: int, chi2: float) -> None:
+        self.x, self.y, self.heading, self.std_m, self.chi2 = x, y, heading, std_m, chi2
+        self._c, self._refl, self._det, self._n = c, refl, det, n
+        self.dof = 2 * len(refl) - 3
+        self.rejected = n - len(refl)
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        return (self.x, self.y, self.heading)
+
+    @property
+    def cov(self) -> np.ndarray:
+        a, b, c, d, e, f = self._c
+        return np.array([[a, b, c], [b, d, e], [c, e, f]])
+
+    @property
+    def used(self) -> np.ndarray:
+        return np.array(self._refl, dtype=np.int64)
+
+    @property
+    def assoc(self) -> np.ndarray:
+        out = np.full(self._n, -1, dtype=np.int64)
+        out[self._det] = self._refl
+        return out
+
+    def var_along(self, ux: float, uy: float) -> float:
+        """Variance of the position along the unit vector ``(ux, uy)``."""
+        a, b, _c, d, _e, _f = self._c
+        return a * ux * ux + 2 * b * ux * uy + d * uy * uy
+
+    @property
+    def var_heading(self) -> float:
+        return self._c[5]
 
 
 class _GateGrid:
