@@ -284,6 +284,19 @@ class Localizer:
         Largest heading error of the prior that association tolerates (default 3 degrees).
     coarse_count : int
         How many of the nearest detections take part in the coarse association.
+
+    Examples
+    --------
+    Three reflectors, a lidar at (1, 0) heading +y, exact detections and a prior 5 cm off:
+
+    >>> loc = Localizer([(0, 2), (2, 2), (1, 3)], range_std_m=0.01, bearing_std_rad=0.002)
+    >>> r = [math.hypot(-1, 2), math.hypot(1, 2), 3.0]
+    >>> b = [math.atan2(1, 2), math.atan2(-1, 2), 0.0]   # CCW from the lidar's forward axis
+    >>> fix = loc.locate((1.05, 0.0, math.pi / 2), r, b)
+    >>> fix.ok, round(fix.x, 9), round(fix.y, 9), round(math.degrees(fix.heading), 9), fix.used.tolist()
+    (True, 1.0, 0.0, 90.0, [0, 1, 2])
+    >>> loc.locate((1.05, 0.0, math.pi / 2), r[:1], b[:1]).reason
+    'fewer than two reflectors associated'
     """
 
     def __init__(self, reflectors_xy: ArrayLike, *, range_std_m: float, bearing_std_rad: float,

@@ -580,6 +580,17 @@ def fit_cylinder(angles: NDArray[np.float64], ranges: NDArray[np.float64], radiu
     Least squares on ``|p_i - c| - radius`` over the centre ``c`` (Gauss-Newton), started at the
     nearest surface range plus the radius along the mean bearing. One beam: its range plus the
     radius, on its bearing.
+
+    Examples
+    --------
+    Three points on a 45 mm cylinder whose centre is 2 m straight ahead:
+
+    >>> a = np.array([-0.01, 0.0, 0.01])
+    >>> u = 2.0 * np.sin(a)                       # lateral offsets of the beams at the centre
+    >>> r = 2.0 * np.cos(a) - np.sqrt(0.045**2 - u**2)
+    >>> d, b = fit_cylinder(a, r, 0.045)
+    >>> round(d, 9), abs(round(b, 9))
+    (2.0, 0.0)
     """
     a = np.asarray(angles, float)
     r = np.asarray(ranges, float)

@@ -327,3 +327,14 @@ def test_absurd_priors_are_refused_quietly(paper, prior):
     r, b = measure(lay.xy[near(lay, (5.3, 0.1), 5.0)], (5.3, 0.1, 0.0))
     f = loc.locate(prior, np.r_[r, 1e300], np.r_[b, 0.0])
     assert not f.ok and f.reason
+
+
+def test_docstring_examples_run():
+    import doctest
+
+    import reflectorcli.localize as localize
+    import reflectorcli.scanlog as scanlog
+
+    for mod in (localize, scanlog):
+        res = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
+        assert res.failed == 0 and res.attempted > 0, mod.__name__
