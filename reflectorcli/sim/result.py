@@ -212,7 +212,7 @@ class RunResult:
     recalibrations: int
     limit_corrections: int
     pid_saturated: int
-    #: the paper's two-reflector fix beside the full fix, on every 4th fixed scan: how many
+    #: the paper's two-reflector fix beside the full fix, on every 10th fixed scan: how many
     #: were tried and succeeded, and both fixes' RMS lidar position error on those scans
     paper_scans: int
     paper_fixes: int

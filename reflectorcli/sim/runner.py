@@ -39,7 +39,7 @@ _CREEP = 0.03
 #: a straight's first and last metre are transients (after a turn, braking): not "on straights"
 _TRANSIENT_M = 1.0
 #: every this many fixed scans, the paper's two-reflector fix is computed beside the full fix
-_PAPER_EVERY = 4
+_PAPER_EVERY = 10
 
 
 def resolve_scheme(mission: Mission, scheme: str | None) -> str:
@@ -193,6 +193,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     steps = 0
     events = ""
 
+    cos, sin, sqrt, copysign, PI = math.cos, math.sin, math.sqrt, math.copysign, math.pi  # locals: faster
     for li, leg in enumerate(mission.legs):
         lc = leg_counts[li]
         leg_start.append(len(s_off))
@@ -200,7 +201,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
         d_leg0 = distance
         for straight in leg.straights:
             hs = straight.heading
-            cx, cy = math.cos(hs), math.sin(hs)
+            cx, cy = cos(hs), sin(hs)
             cx, cy = round(cx), round(cy)  # roads are axis-parallel
             ax, ay = straight.a
             length = straight.length
@@ -208,7 +209,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
             # --- turn on the spot to the straight's direction, then drive it
             for phase in (0, 1):
                 if phase == 0:
-                    err0 = (hs - he + math.pi) % _TWO_PI - math.pi
+                    err0 = (hs - he + PI) % _TWO_PI - PI
                     if abs(err0) < math.radians(0.2):
                         continue
                     if abs(err0) > math.radians(45.0):  # a corner, not a re-alignment after a stop
@@ -217,7 +218,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                 limit.reset()
                 pid.reset()
                 e0 = -(xe - ax) * cy + (ye - ay) * cx
-                kf.reset(e0, (he - hs + math.pi) % _TWO_PI - math.pi, 0.02**2, math.radians(1.0) ** 2)
+                kf.reset(e0, (he - hs + PI) % _TWO_PI - PI, 0.02**2, math.radians(1.0) ** 2)
                 kf_e_last, kf_h_last = e0, he
                 while True:
                     if t >= t_max:
@@ -225,13 +226,13 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         break
                     # ---- the software's commands, from its estimate
                     if phase == 0:
-                        err = (hs - he + math.pi) % _TWO_PI - math.pi
+                        err = (hs - he + PI) % _TWO_PI - PI
                         if abs(err) < 0.0035 and abs(w) < 0.01:
                             break
-                        wc = math.sqrt(2.0 * a_turn * abs(err))
+                        wc = sqrt(2.0 * a_turn * abs(err))
                         if wc > w_max:
                             wc = w_max
-                        wc = 2.0 * err if abs(2.0 * err) < wc else math.copysign(wc, err)
+                        wc = 2.0 * err if abs(2.0 * err) < wc else copysign(wc, err)
                         vc = 0.0
                     else:
                         rem = length - ((xe - ax) * cx + (ye - ay) * cy)
@@ -241,12 +242,12 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                                 break
                         else:
                             vc = v_slow if handler.slow else v_cruise
-                            vb = math.sqrt(2.0 * a_brake * rem)
+                            vb = sqrt(2.0 * a_brake * rem)
                             if vb < vc:
                                 vc = vb if vb > _CREEP else _CREEP
                         err = hs + delta - he
-                        if err > math.pi or err < -math.pi:
-                            err = (err + math.pi) % _TWO_PI - math.pi
+                        if err > PI or err < -PI:
+                            err = (err + PI) % _TWO_PI - PI
                         wc = k_head * err
                     # ---- the vehicle moves (truth): vehicle.update, inlined for speed (same arithmetic)
                     if vc > v_lim:
@@ -279,10 +280,10 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     if -1e-9 < dh < 1e-9:
                         chord = vt * dt
                     else:
-                        chord = vt * dt * math.sin(0.5 * dh) / (0.5 * dh)
+                        chord = vt * dt * sin(0.5 * dh) / (0.5 * dh)
                     hm = h + 0.5 * dh
-                    px += chord * math.cos(hm)
-                    py += chord * math.sin(hm)
+                    px += chord * cos(hm)
+                    py += chord * sin(hm)
                     h += dh
                     t += dt
                     steps += 1
@@ -297,12 +298,12 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     ni += 3
                     # ---- dead reckoning
                     hm = he + 0.5 * gyro * dt
-                    xe += odo * math.cos(hm)
-                    ye += odo * math.sin(hm)
+                    xe += odo * cos(hm)
+                    ye += odo * sin(hm)
                     he += gyro * dt
                     dc = comp - he
-                    if dc > math.pi or dc < -math.pi:
-                        dc = (dc + math.pi) % _TWO_PI - math.pi
+                    if dc > PI or dc < -PI:
+                        dc = (dc + PI) % _TWO_PI - PI
                     he += k_comp * dc
                     # ---- scoring (truth)
                     ex, ey = xe - px, ye - py
@@ -312,8 +313,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         off_t = -(px - ax) * cy + (py - ay) * cx
                         s_off.append(off_t)
                         eh = h - hs
-                        if eh > math.pi or eh < -math.pi:
-                            eh = (eh + math.pi) % _TWO_PI - math.pi
+                        if eh > PI or eh < -PI:
+                            eh = (eh + PI) % _TWO_PI - PI
                         s_head.append(eh)
                         s_straight.append(_TRANSIENT_M <= along_t <= length - _TRANSIENT_M)
                         if off_t > half_w or off_t < -half_w:
@@ -322,9 +323,9 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     # ---- a lidar scan
                     if t + 1e-9 >= next_scan:
                         next_scan += scan_period
-                        lx, ly = px + mx * math.cos(h), py + mx * math.sin(h)
+                        lx, ly = px + mx * cos(h), py + mx * sin(h)
                         sc = lidar.scan(lx, ly, h, scan_noise, scan_uniform)
-                        fix = tracker.locate((xe + mx * math.cos(he), ye + mx * math.sin(he), he),
+                        fix = tracker.locate((xe + mx * cos(he), ye + mx * sin(he), he),
                                          sc.ranges, sc.bearings)
                         lc["scans"] += 1
                         n_false = 0
@@ -364,7 +365,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             if dec.action == "blend":
                                 xe += g_fix * (dec.x - xe)
                                 ye += g_fix * (dec.y - ye)
-                                he += g_fix * ((dec.heading - he + math.pi) % _TWO_PI - math.pi)
+                                he += g_fix * ((dec.heading - he + PI) % _TWO_PI - PI)
                             elif dec.action == "reset":
                                 xe, ye, he = dec.x, dec.y, dec.heading
                                 lc["recalibrations"] += 1
@@ -380,11 +381,11 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             if sch == "limit":
                                 delta = limit.update(e_est)
                             elif sch == "pid":
-                                kf.predict(e_pre - kf_e_last, (h_pre - kf_h_last + math.pi) % _TWO_PI - math.pi,
+                                kf.predict(e_pre - kf_e_last, (h_pre - kf_h_last + PI) % _TWO_PI - PI,
                                            v * scan_period)
                                 if dec.action in ("blend", "reset"):
                                     ef = -(dec.x - ax) * cy + (dec.y - ay) * cx
-                                    pf = (dec.heading - hs + math.pi) % _TWO_PI - math.pi
+                                    pf = (dec.heading - hs + PI) % _TWO_PI - PI
                                     cov = fix.cov
                                     r_e = float(cov[0, 0] * cy * cy + cov[1, 1] * cx * cx - 2 * cov[0, 1] * cx * cy)
                                     r_p = float(cov[2, 2])
