@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -125,7 +125,7 @@ class FixBatch:
     """Fixes of many scans as arrays (struct of arrays); :meth:`fix` gives one :class:`Fix`.
 
     ``pose`` is ``(S, 3)``, ``cov`` ``(S, 3, 3)``, ``assoc`` ``(S, N)`` (padded with -1),
-    ``code`` indexes :data:`REASONS`.
+    ``n_det`` each scan's row length (up to its last finite range), ``code`` indexes :data:`REASONS`.
     """
 
     ok: NDArray[np.bool_]
@@ -351,7 +351,10 @@ class Localizer:
         b = np.asarray(bearings, float).reshape(1, -1)
         if r.shape != b.shape:
             raise ValueError(f"{r.shape[1]} ranges but {b.shape[1]} bearings")
-        return self.locate_batch(np.asarray(prior, float).reshape(1, 3), r, b).fix(0)
+        fix = self.locate_batch(np.asarray(prior, float).reshape(1, 3), r, b).fix(0)
+        if len(fix.assoc) < r.shape[1]:  # trailing NaN detections: still one entry each
+            fix = replace(fix, assoc=np.r_[fix.assoc, np.full(r.shape[1] - len(fix.assoc), -1, np.int64)])
+        return fix
 
     # ------------------------------------------------------------------ many scans
     def locate_batch(self, priors: ArrayLike, ranges: ArrayLike, bearings: ArrayLike, *,
@@ -401,7 +404,10 @@ class Localizer:
         S, N = rng.shape
         with np.errstate(invalid="ignore"):
             valid = np.isfinite(rng) & np.isfinite(brg) & (rng > 0) & (rng <= self.max_range)
-        n_det = np.isfinite(rng).sum(1).astype(np.int64)
+        fin = np.isfinite(rng)
+        n_fin = fin.sum(1).astype(np.int64)
+        # a scan's row runs to its last finite range; NaN after that is padding
+        n_det = (np.where(fin.any(1), N - np.argmax(fin[:, ::-1], 1), 0) if N else np.zeros(S)).astype(np.int64)
         rng = np.where(valid, rng, 0.0)
         brg = np.where(valid, brg, 0.0)
         code = np.where(np.isfinite(prior).all(1), _OK, _FEW).astype(np.int64)
@@ -412,7 +418,7 @@ class Localizer:
         dof = np.zeros(S, np.int64)
         if S == 0 or N == 0 or self.tree is None or len(self.xy) < 2:
             code[:] = _FEW
-            return self._result(code, pose, cov, assoc, n_det, chi2, dof)
+            return self._result(code, pose, cov, assoc, n_det, n_fin, chi2, dof)
         sr2, sb2 = self.range_std**2, self.bearing_std**2
         meas_var = sr2 + rng * rng * sb2  # (S, N) positional variance of a detection
         px, py = rng * np.cos(brg), rng * np.sin(brg)  # detections in the lidar frame
@@ -512,7 +518,7 @@ class Localizer:
         assoc = np.where(used, idx, -1)
         p = p.copy()
         p[:, 2] = _wrap(p[:, 2])
-        return self._result(code, p, cov, assoc, n_det, chi2, dof)
+        return self._result(code, p, cov, assoc, n_det, n_fin, chi2, dof)
 
     # ------------------------------------------------------------------ the paper's fix
     def paper_fix(self, prior: ArrayLike, ranges: ArrayLike, bearings: ArrayLike, *,
@@ -637,7 +643,8 @@ class Localizer:
         return p + step, H, z
 
     def _result(self, code: NDArray[np.int64], pose: NDArray[np.float64], cov: NDArray[np.float64],
-                assoc: NDArray[np.int64], n_det: NDArray[np.int64], chi2: NDArray[np.float64],
+                assoc: NDArray[np.int64], n_det: NDArray[np.int64], n_fin: NDArray[np.int64],
+                chi2: NDArray[np.float64],
                 dof: NDArray[np.int64]) -> FixBatch:
         ok = code == _OK
         pose = np.where(ok[:, None], pose, np.nan)
@@ -648,7 +655,7 @@ class Localizer:
         det = pos[:, 0, 0] * pos[:, 1, 1] - pos[:, 0, 1] ** 2
         lam = tr / 2 + np.sqrt(np.maximum(tr * tr / 4 - det, 0.0))
         std = np.sqrt(np.maximum(lam, 0.0))
-        rejected = n_det - (assoc >= 0).sum(1)
+        rejected = n_fin - (assoc >= 0).sum(1)
         return FixBatch(ok, pose, cov, std, assoc, n_det, rejected.astype(np.int64), code, chi2, dof)
 
 

@@ -118,3 +118,4 @@ def test_any_input_gives_a_fix_or_a_reason(dets, prior):
     else:
         assert f.reason and np.isnan(f.x)
     assert f.rejected == int(np.isfinite(r).sum()) - len(f.used)
+    assert len(f.assoc) == len(r) and sorted(f.assoc[f.assoc >= 0].tolist()) == sorted(f.used.tolist())
