@@ -14,12 +14,14 @@ code on a batch of one), vectorised over scans and detections:
    reflector spacing so that a regular grid cannot alias. A detection whose second-nearest
    reflector is inside the gate too is *ambiguous* and left out. Rigid distances then vote:
    true associations keep the distances between detections equal to the distances between their
-   reflectors whatever the prior's error, false returns do not; the largest consistent group wins.
-2. **Coarse pose**: weighted 2-D Procrustes (closed form) on that group, one Gauss-Newton step for
-   its covariance.
-3. **Fine association**: every detection re-projected with the coarse pose and re-matched with a
-   gate from the measurement noise plus the coarse pose's propagated uncertainty; one detection
-   per reflector (the closer one wins).
+   reflectors whatever the prior's error, false returns do not; the largest group of mutually
+   consistent associations (a greedy clique, most-consistent first) wins.
+2. **Coarse pose**: weighted 2-D Procrustes (closed form) on that group, then one Gauss-Newton
+   step on ranges and bearings (Procrustes leaves the heading loose when the group is near).
+3. **Fine association, twice**: every detection re-projected with the current pose and
+   re-matched with a gate of 5 sigma (measurement noise plus the pose's propagated uncertainty);
+   the second round, after a Gauss-Newton step, re-checks the two nearest reflectors found in
+   the first (no second KD query). One detection per reflector (the closer one wins).
 4. **Weighted least squares**: Gauss-Newton on ranges and bearings, weights ``1/sigma^2`` from the
    lidar's noise, with residual gating (a detection whose normalised residual exceeds the 99.9 %
    chi-square point of two degrees of freedom is dropped, worst first) so one false association
@@ -27,6 +29,11 @@ code on a batch of one), vectorised over scans and detections:
 5. **Refusal** instead of a wrong answer: fewer than two associated reflectors, an ambiguous
    association, residuals inconsistent with the noise (chi-square test of the whole fix), or a
    fix farther from the prior than the association gate assumed (the prior was wrong).
+
+Known limit (METHOD.md section 7): on a regular grid a prior off by about one reflector spacing
+associates every detection with the neighbouring reflector, consistently; such a fix passes every
+test and is wrong by one spacing. Only a prior well within ``prior_position_gate_m`` (0.3 x the
+spacing by default) is safe.
 
 :func:`two_reflector_fix` is the paper's fix (METHOD.md section 3) exactly as written;
 :meth:`Localizer.paper_fix` applies it to the left/right reflector pair nearest ahead.
