@@ -429,5 +429,6 @@ def as_built_layout(topo: Topology, check: AsBuiltCheck) -> Layout:
 def write_as_built_layout(topo: Topology, check: AsBuiltCheck, path: str | os.PathLike[str]) -> Layout:
     """Write :func:`as_built_layout` atomically with the layout writer; returns the layout."""
     lay = as_built_layout(topo, check)
-    write_layout(lay, path)
+    write_layout(lay, path, origin="as built, from `reflectorcli survey --check` (measured positions); "
+                                   "re-run `reflectorcli check --layout` on it")
     return lay
