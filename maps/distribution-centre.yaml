@@ -24,10 +24,16 @@ obstacles:
   - {id: dock-column, kind: column, rect: [9.8, -2.2, 10.2, -1.8], repeat: {count: 12, step: [10, 0]}}
   - {id: north-wall, kind: wall, rect: [-3, 194, 123, 194.3]}
   - {id: south-wall, kind: wall, rect: [-3, -4.3, 123, -4]}
-references:
+references:                 # survey marks: dock columns, and uprights on the south face of every rack
   - {id: COL-1, at: [10, -2]}
   - {id: COL-6, at: [60, -2]}
   - {id: COL-12, at: [120, -2]}
+  - {id: UP-W1, at: [1, 1], repeat: {count: 64, step: [0, 3]}}
+  - {id: UP-W30, at: [30, 1], repeat: {count: 64, step: [0, 3]}}
+  - {id: UP-W59, at: [59, 1], repeat: {count: 64, step: [0, 3]}}
+  - {id: UP-E61, at: [61, 1], repeat: {count: 64, step: [0, 3]}}
+  - {id: UP-E90, at: [90, 1], repeat: {count: 64, step: [0, 3]}}
+  - {id: UP-E119, at: [119, 1], repeat: {count: 64, step: [0, 3]}}
 reflectors:
   diameter_m: 0.08
 lidar:

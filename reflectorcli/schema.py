@@ -101,6 +101,8 @@ class ObstacleSpec(Strict_):
 class ReferenceSpec(Strict_):
     id: Id
     at: Point
+    #: a row of marks (rack uprights, building columns): copies ``id``, ``id.1``, ... as for roads
+    repeat: Repeat | None = None
 
 
 class ExtraReflectorSpec(Strict_):

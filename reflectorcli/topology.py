@@ -544,11 +544,17 @@ def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> T
 
     # --- references, interference, extra reflector ids
     references: list[Reference] = []
-    _unique_ids(spec.references, "references", "reference", marked, issues)
-    for r in spec.references:
+    ref_src: dict[str, tuple[str | int, ...]] = {}
+    for ri, r in enumerate(spec.references):
         if r is None:
             continue
-        references.append(Reference(r.id, r.at[0], r.at[1]))
+        for ident, dx, dy, _k in _copies(r.id, r.repeat):
+            if ident in ref_src:
+                issues.append(marked.issue(("references", ri, "id"), f"duplicate reference id '{ident}'",
+                                           f"already used by {_where(marked, ref_src[ident])}"))
+                continue
+            ref_src[ident] = ("references", ri, "id")
+            references.append(Reference(ident, r.at[0] + dx, r.at[1] + dy))
     zones: list[InterferenceZone] = []
     _unique_ids(spec.interference, "interference", "interference zone", marked, issues)
     for zi, z in enumerate(spec.interference):

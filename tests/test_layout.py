@@ -262,3 +262,21 @@ def test_written_files_get_the_usual_mode_not_a_private_one(tmp_path):
         assert stat.S_IMODE((tmp_path / "b.txt").stat().st_mode) == 0o600
     finally:
         os.umask(mask)
+
+
+def test_references_repeat_like_roads():
+    topo = topo_from({"roads": [{"id": "a", "points": [[0, 0], [4, 0]]}],
+                      "references": [{"id": "UP", "at": [1, 1], "repeat": {"count": 3, "step": [0, 3]}},
+                                     {"id": "COL", "at": [-1, -1]}]})
+    assert [(r.id, r.x, r.y) for r in topo.references] == [
+        ("UP", 1, 1), ("UP.1", 1, 4), ("UP.2", 1, 7), ("COL", -1, -1)]
+
+
+def test_repeated_reference_id_clash_is_located(tmp_path):
+    path = tmp_path / "m.yaml"
+    path.write_text("name: t\ngrid: {spacing_m: 1}\nroads: [{id: a, points: [[0, 0], [4, 0]]}]\n"
+                    "references:\n  - {id: UP, at: [1, 1], repeat: {count: 2, step: [0, 3]}}\n"
+                    "  - {id: UP.1, at: [5, 5]}\n")
+    res = run_cli("layout", path)
+    assert res.exit_code == 2
+    assert f"{path}:6: references[1].id: duplicate reference id 'UP.1'" in res.stderr
