@@ -140,7 +140,7 @@ def _laserscan(typestore, k, ranges, inten, stamp_ns):
                      ranges=np.asarray(ranges, np.float32), intensities=np.asarray(inten, np.float32))
 
 
-def write_bag(path: Path, version: int, frames, topics=("/scan",)):
+def write_bag(path: Path, version: int, frames, topics=("/scan",), mcap=False):
     from rosbags.typesys import Stores, get_typestore
 
     if version == 1:
@@ -150,10 +150,10 @@ def write_bag(path: Path, version: int, frames, topics=("/scan",)):
         writer = Writer(path)
         ser = ts.serialize_ros1
     else:
-        from rosbags.rosbag2 import Writer
+        from rosbags.rosbag2 import StoragePlugin, Writer
 
         ts = get_typestore(Stores.ROS2_HUMBLE)
-        writer = Writer(path, version=8)
+        writer = Writer(path, version=8, storage_plugin=StoragePlugin.MCAP if mcap else StoragePlugin.SQLITE3)
         ser = ts.serialize_cdr
     with writer:
         conns = [writer.add_connection(t, "sensor_msgs/msg/LaserScan", typestore=ts) for t in topics]
@@ -184,6 +184,15 @@ def test_bag_written_here_is_read_back(tmp_path, version):
     if version == 2:  # the .db3 inside the directory works as well
         db3 = next(path.glob("*.db3"))
         assert len(read_log(db3)) == 3
+
+
+def test_ros2_mcap_bag(tmp_path):
+    path = tmp_path / "mcap_bag"
+    write_bag(path, 2, [synth_frame([(0.8, 0.1)])] * 2, mcap=True)
+    for p in (path, next(path.glob("*.mcap"))):
+        res = scan_log(read_log(p), radius=RADIUS, threshold=5000)
+        assert [len(d) for d in res.detections] == [1, 1]
+        assert res.detections[0].ranges[0] == pytest.approx(math.hypot(0.8, 0.1), abs=2e-5)
 
 
 def test_bag_topics(tmp_path):
