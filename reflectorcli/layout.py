@@ -23,8 +23,6 @@ from typing import Any
 import numpy as np
 import shapely
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from .errors import InputError, Issue
@@ -178,6 +176,9 @@ def _merge(xy: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64
     """Cluster spots closer than MERGE_TOL. Returns (representative spot of each spot, reps in order)."""
     n = len(xy)
     pairs = cKDTree(xy).query_pairs(MERGE_TOL, output_type="ndarray")
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components  # lazy: 70 ms of import
+
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, label = connected_components(graph, directed=False)
     first = np.full(label.max() + 1, n, dtype=np.int64)

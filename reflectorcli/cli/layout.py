@@ -8,8 +8,6 @@ from typing import Annotated, Optional
 
 import typer
 
-from ..layout import generate_layout, write_layout
-from ..topology import load_map
 from .common import app, check_writable, emit_json, handled, out
 
 
@@ -29,7 +27,9 @@ def layout_cmd(
     Example: reflectorcli layout maps/paper-1m.yaml -o out/paper.layout.yaml --plot out/paper.svg
     """
     with handled():
+        from ..layout import generate_layout, write_layout
         from ..report.plots import check_plot_path
+        from ..topology import load_map
 
         check_writable(output, "layout file")
         if plot is not None:
