@@ -73,7 +73,9 @@ def batch_cmd(
     percentiles and mismatch events. Exit 1 when a run fails (with --study: when a run raises);
     Ctrl-C keeps the finished runs and exits 130.
 
-    Example: reflectorcli batch missions/pick-run.yaml --runs 50 -o out/runs.csv --plot out/runs.svg
+    Example:
+
+        reflectorcli batch missions/pick-run.yaml --runs 50 -o out/runs.csv --plot out/runs.svg
     """
     with handled():
         from ..batch import (PoolExecutor, RunCsv, aggregate, check_overrides, make_executor, plan_runs,

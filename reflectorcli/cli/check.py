@@ -81,7 +81,9 @@ def check_cmd(
     fix's position std must stay within --max-std-m, and calibration nodes must see all their
     corner reflectors. Exit 1 on any gap.
 
-    Example: reflectorcli check maps/paper-1m.yaml --plot out/paper-coverage.svg
+    Example:
+
+        reflectorcli check maps/paper-1m.yaml --plot out/paper-coverage.svg
     """
     with handled():
         from ..coverage import check_coverage

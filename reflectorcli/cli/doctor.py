@@ -161,7 +161,9 @@ def doctor_cmd(
     """Check the installation: versions of reflectorcli and its dependencies, optional parts (Dask,
     Chromium) and whether every example map and mission loads. Exit 1 when something is broken.
 
-    Example: reflectorcli doctor
+    Example:
+
+        reflectorcli doctor
     """
     with handled():
         rep = diagnose(examples)

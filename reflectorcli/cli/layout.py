@@ -24,7 +24,9 @@ def layout_cmd(
     inside roads, obstacles or where the map says omit. Lists calibration nodes and their start
     roles (charger, previous_target, return_path).
 
-    Example: reflectorcli layout maps/paper-1m.yaml -o out/paper.layout.yaml --plot out/paper.svg
+    Example:
+
+        reflectorcli layout maps/paper-1m.yaml -o out/paper.layout.yaml --plot out/paper.svg
     """
     with handled():
         from ..layout import generate_layout, write_layout

@@ -97,7 +97,9 @@ def locate_cmd(
     residuals do not fit the lidar's noise or the fix contradicts the prior. Exit 0 when every
     scan is fixed, 1 when some are refused.
 
-    Example: reflectorcli locate out/paper.layout.yaml scans.json --json
+    Example:
+
+        reflectorcli locate out/paper.layout.yaml scans.json --json
     """
     with handled():
         import numpy as np

@@ -27,7 +27,9 @@ def run_cmd(
     reckoning with lidar fixes, mismatch handling, and the limit or PID road-centring correction.
     Exit 0 when every goal is reached on the road, 1 otherwise.
 
-    Example: reflectorcli run missions/pick-run.yaml --scheme pid --plot out/pick-run.svg
+    Example:
+
+        reflectorcli run missions/pick-run.yaml --scheme pid --plot out/pick-run.svg
     """
     with handled():
         from ..errors import UsageError

@@ -55,7 +55,9 @@ def scan_cmd(
     clusters of neighbouring beams, centre of a cylinder of known radius (range to the centre,
     not the surface). With --map or --layout and --prior, also fix the pose in every frame.
 
-    Example: reflectorcli scan recording.bag --radius-m 0.045 --json
+    Example:
+
+        reflectorcli scan recording.bag --radius-m 0.045 --json
     """
     with handled():
         import numpy as np

@@ -49,8 +49,10 @@ def survey_cmd(
     nearest reference points. With --check, measured positions are matched by id; exit 1 when a
     reflector is missing or out of tolerance.
 
-    Example: reflectorcli survey maps/paper-1m.yaml --format csv,html,dxf -o out/survey
-    Example: reflectorcli survey maps/paper-1m.yaml --check measured.csv --write-layout out/as-built.yaml
+    Examples:
+
+        reflectorcli survey maps/paper-1m.yaml --format csv,html,dxf -o out/survey
+        reflectorcli survey maps/paper-1m.yaml --check measured.csv --write-layout out/as-built.yaml
     """
     with handled():
         from ..layout import generate_layout, load_layout

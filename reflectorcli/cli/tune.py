@@ -43,7 +43,9 @@ def tune_cmd(
     with a control-effort term - and compare the mission's gains with the tuned ones on held-out
     seeds. Ctrl-C keeps the finished runs in --log and exits 130.
 
-    Example: reflectorcli tune missions/tune-poor-gains.yaml -o out/tuned.yaml
+    Example:
+
+        reflectorcli tune missions/tune-poor-gains.yaml -o out/tuned.yaml
     """
     with handled():
         from ..batch import PoolExecutor, RunCsv, make_executor, randomize_spec
