@@ -456,7 +456,8 @@ class Localizer:
         order = np.argsort(-count, axis=1, kind="stable")
         inl = np.zeros((S, K), bool)
         rows1 = np.arange(S)
-        for step in range(K):
+        # unmatched detections count 0 and sort last: the loop stops at the most matched in a scan
+        for step in range(int(cm.sum(1).max()) if S else 0):
             j = order[:, step]
             cj = cons[rows1, j]
             inl[rows1, j] = cm[rows1, j] & ~np.any(inl & ~cj, axis=1)
@@ -500,9 +501,10 @@ class Localizer:
             # association cannot pull the pose; a fixed number of rounds keeps it vectorised
             used = m.copy()
             for gate_worst in rounds:
-                p, H, _ = self._gn_step(p, rng, brg, qx, qy, used, gate_worst=gate_worst)
-        # residuals at the final pose decide the chi-square test and the covariance
-        _, H, z = self._gn_step(p, rng, brg, qx, qy, used, solve=False)
+                p, H, z = self._gn_step(p, rng, brg, qx, qy, used, gate_worst=gate_worst)
+        # the last step started from a converged pose (it moves it by a tiny fraction of sigma), so
+        # its residuals and information matrix are those of the final pose: they decide the
+        # chi-square test and the covariance without another pass
         nused = used.sum(1)
         chi2 = np.where(used, z, 0.0).sum(1)
         dof = np.maximum(2 * nused - 3, 0)
