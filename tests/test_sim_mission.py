@@ -86,3 +86,22 @@ def test_batch_randomize_paths_are_checked(tmp_path):
     with pytest.raises(InputError) as e:
         load_mission(write_case(tmp_path, {"batch": {"randomize": {"sensors.miss_prob": [0.3, 0.1]}}}))
     assert "inverted" in str(e.value)
+
+
+def test_a_mission_can_name_an_as_built_layout(tmp_path):
+    from reflectorcli.layout import generate_layout, write_layout
+    from reflectorcli.topology import load_map
+
+    path = write_case(tmp_path, deep_merge(PERFECT, {"layout": "built.layout.yaml"}))
+    write_layout(generate_layout(load_map(tmp_path / "map.yaml")), tmp_path / "built.layout.yaml")
+    m = load_mission(path)
+    assert len(m.layout) == len(generate_layout(m.topo)) and simulate(m).ok
+    other = deep_merge(LINE_MAP, {"name": "elsewhere"})
+    (tmp_path / "other.yaml").write_text(__import__("json").dumps(other), encoding="utf-8")
+    write_layout(generate_layout(load_map(tmp_path / "other.yaml")), tmp_path / "built.layout.yaml")
+    with pytest.raises(InputError) as e:
+        load_mission(path)
+    assert "layout is for map 'elsewhere', the mission's map is 'line'" in str(e.value)
+    with pytest.raises(InputError) as e:
+        load_mission(write_case(tmp_path, {"layout": "missing.yaml"}))
+    assert "layout file 'missing.yaml' does not exist" in str(e.value)
