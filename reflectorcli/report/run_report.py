@@ -47,7 +47,7 @@ def run_summary(mission: Mission, result: RunResult) -> RenderableType:
                  + (f"{cal.fixes}/{cal.scans} fixes from its {cal.corners} corner reflectors" if cal.ok
                     else f"failed ({cal.reason}); " + ("fixed on the whole layout instead" if cal.fixes
                                                        else "started from the node's pose")),
-                 style=None if cal.ok else "yellow")
+                 style="" if cal.ok else "yellow")
 
     tr = Table(title="Tracking: true offset from the road centre, mm (str. = on straights, away from turns; "
                      "head. = heading error RMS; end = final position error)", title_justify="left", show_edge=False)

@@ -325,8 +325,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         next_scan += scan_period
                         lx, ly = px + mx * cos(h), py + mx * sin(h)
                         sc = lidar.scan(lx, ly, h, scan_noise, scan_uniform)
-                        fix = tracker.locate((xe + mx * cos(he), ye + mx * sin(he), he),
-                                         sc.ranges, sc.bearings)
+                        lprior = (xe + mx * cos(he), ye + mx * sin(he), he)
+                        fix = tracker.locate(lprior, sc.ranges, sc.bearings)
                         lc["scans"] += 1
                         n_false = 0
                         if has_false:
@@ -342,7 +342,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             if paper_k >= _PAPER_EVERY:
                                 # the paper's own two-reflector fix on the same scan, for comparison
                                 paper_k = 0
-                                pf = loc.paper_fix(None, sc.ranges, sc.bearings, fix=fix)
+                                pf = loc.paper_fix(lprior, sc.ranges, sc.bearings, fix=fix)  # type: ignore[arg-type]
                                 lc["paper_scans"] += 1
                                 if pf.ok:
                                     lc["paper_fixes"] += 1
@@ -385,11 +385,11 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                                            v * scan_period)
                                 if dec.action in ("blend", "reset"):
                                     ef = -(dec.x - ax) * cy + (dec.y - ay) * cx
-                                    pf = (dec.heading - hs + PI) % _TWO_PI - PI
+                                    psi_f = (dec.heading - hs + PI) % _TWO_PI - PI
                                     cov = fix.cov
                                     r_e = float(cov[0, 0] * cy * cy + cov[1, 1] * cx * cx - 2 * cov[0, 1] * cx * cy)
                                     r_p = float(cov[2, 2])
-                                    ku = kf.update(ef, pf, max(r_e, 1e-8), max(r_p, 1e-10))
+                                    ku = kf.update(ef, psi_f, max(r_e, 1e-8), max(r_p, 1e-10))
                                     if not ku.accepted:
                                         lc["kalman_rejected"] += 1
                                         if rec:
