@@ -23,7 +23,7 @@ import numpy as np
 
 from ..localize import Fix, Localizer
 
-__all__ = ["Calibration", "calibrate", "FixDecision", "MismatchHandler", "TrackFix", "TrackingLocalizer", "wrap"]
+__all__ = ["Calibration", "calibrate", "make_corner_localizer", "FixDecision", "MismatchHandler", "TrackFix", "TrackingLocalizer", "wrap"]
 
 
 def wrap(a: float) -> float:
@@ -53,12 +53,13 @@ class Calibration:
 
 def calibrate(localizer: Localizer, prior: tuple[float, float, float], mount_x: float,
               take_scan: Callable[[], tuple[np.ndarray, np.ndarray]], scans: int,
-              corners: np.ndarray | None = None) -> Calibration:
+              corners: np.ndarray | None = None, corner_localizer: Localizer | None = None) -> Calibration:
     """Calibrate standing on the start node, from the node's own corner reflectors (METHOD.md 2).
 
     ``prior`` is the node's pose (reference point) the AGV believes it stands at; ``take_scan``
     returns one scan's (ranges, bearings); ``corners`` are the indices (into the localizer's
-    reflectors) of the node's corner reflectors. Each scan is fixed against those reflectors
+    reflectors) of the node's corner reflectors; ``corner_localizer`` may pass a localizer over
+    just those (see :func:`corner_localizer`), built once. Each scan is fixed against those reflectors
     only; the fixes that used every corner are averaged. Without such a fix the scans are fixed
     against the whole layout instead (``ok`` False, with the reason), and without any fix the
     prior is kept.
@@ -66,11 +67,9 @@ def calibrate(localizer: Localizer, prior: tuple[float, float, float], mount_x: 
     px, py, ph = prior
     lprior = (px + mount_x * math.cos(ph), py + mount_x * math.sin(ph), ph)
     corner_idx = np.asarray(corners if corners is not None else [], dtype=np.int64)
-    own = None
-    if len(corner_idx) >= 2:
-        own = Localizer(localizer.xy[corner_idx], range_std_m=localizer.range_std,
-                        bearing_std_rad=localizer.bearing_std, max_range_m=localizer.max_range,
-                        prior_position_gate_m=0.1)
+    own = corner_localizer
+    if own is None and len(corner_idx) >= 2:
+        own = make_corner_localizer(localizer, corner_idx)
     readings = [take_scan() for _ in range(scans)]
     xs: list[float] = []
     ys: list[float] = []
@@ -106,6 +105,13 @@ def calibrate(localizer: Localizer, prior: tuple[float, float, float], mount_x: 
     h = math.atan2(sum(math.sin(a) for a in hs), sum(math.cos(a) for a in hs))
     return Calibration(ok, sum(xs) / len(xs), sum(ys) / len(ys), h, scans, len(xs), "" if ok else reason,
                        seen, len(corner_idx))
+
+
+def make_corner_localizer(localizer: Localizer, corners: np.ndarray) -> Localizer:
+    """A localizer over a calibration node's corner reflectors only (the paper's calibration)."""
+    return Localizer(localizer.xy[np.asarray(corners, dtype=np.int64)], range_std_m=localizer.range_std,
+                     bearing_std_rad=localizer.bearing_std, max_range_m=localizer.max_range,
+                     prior_position_gate_m=0.1)
 
 
 @dataclass
@@ -186,7 +192,7 @@ class TrackingLocalizer:
     """
 
     def __init__(self, full: Localizer, *, k: int = 12, gate_m: float | None = None,
-                 residual_sigma: float = 4.0) -> None:
+                 residual_sigma: float = 4.0, grid: _GateGrid | None = None) -> None:
         self.full = full
         self.k = int(k)
         self.gate = float(gate_m) if gate_m is not None else min(0.1, 0.2 * full.spacing)
@@ -196,7 +202,12 @@ class TrackingLocalizer:
         self.xy = full.xy
         self.fast = 0
         self.full_calls = 0
-        self._grid = _GateGrid(self.xy, self.gate)
+        self._grid = grid if grid is not None and grid.gate2 == self.gate**2 else _GateGrid(self.xy, self.gate)
+
+    def fresh(self) -> TrackingLocalizer:
+        """The same localizer with its counters at zero (the gate grid is shared, not rebuilt)."""
+        return TrackingLocalizer(self.full, k=self.k, gate_m=self.gate, residual_sigma=math.sqrt(self.res2),
+                                 grid=self._grid)
 
     def locate(self, prior: tuple[float, float, float], ranges: np.ndarray, bearings: np.ndarray
                ) -> Fix | TrackFix:

@@ -22,7 +22,7 @@ import numpy as np
 from ..errors import UsageError
 from ..localize import Localizer
 from .control import LimitScheme, OffsetKalman, PidScheme
-from .estimator import Calibration, MismatchHandler, TrackingLocalizer, calibrate
+from .estimator import Calibration, MismatchHandler, TrackingLocalizer, calibrate, make_corner_localizer
 from .mission import Mission
 from .result import LegResult, RunResult, Trace, leg_figures
 from .sensors import Lidar, Pool, Zone
@@ -89,7 +89,8 @@ def sim_parts(mission: Mission) -> _Parts:
                       obstacles=[o.polygon for o in topo.obstacles], max_range=lid.max_range,
                       min_range=lid.min_range, resolution=lid.resolution, range_noise=lid.range_noise,
                       bearing_noise=lid.bearing_noise, miss_prob=spec.sensors.miss_prob,
-                      interference=zones, outages=outages, cells=cells)
+                      interference=zones, outages=outages, cells=cells,
+                      cell=min(1.0, topo.lattice.spacing))  # finer grids: finer cells, fewer uncertain rays
         localizer = cache.get("localizer")
         if localizer is None:
             localizer = cache["localizer"] = Localizer.from_layout(mission.layout, lid)
@@ -114,7 +115,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     mx = float(lid.mount_x)
     parts = sim_parts(mission)
     lidar, loc = parts.lidar, parts.localizer
-    tracker = TrackingLocalizer(loc)  # fresh counters per run
+    tracker = parts.tracker.fresh()  # fresh counters per run, same gate grid
 
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
     step_pool = Pool(streams[0], "normal", 3 * 8192)
@@ -162,8 +163,13 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
         sc = lidar.scan(px + mx * math.cos(h), py + mx * math.sin(h), h, scan_noise, scan_uniform)
         return sc.ranges, sc.bearings
 
+    corners = mission.start_corners
+    ckey = ("corner_localizer", tuple(corners.tolist()))
+    corner_loc = mission.cache.get(ckey)
+    if corner_loc is None and len(corners) >= 2:
+        corner_loc = mission.cache[ckey] = make_corner_localizer(loc, corners)
     calib: Calibration = calibrate(loc, (start.x, start.y, h0), mx, take_scan, ls.calibration_scans,
-                                   corners=mission.start_corners)
+                                   corners=corners, corner_localizer=corner_loc)
     xe, ye, he = calib.x, calib.y, calib.heading
     t = ls.calibration_scans * scan_period
     next_scan = t
