@@ -364,6 +364,15 @@ class Localizer:
         return fix
 
     # ------------------------------------------------------------------ many scans
+    def locate_many(self, priors: ArrayLike, scans: Sequence[tuple[ArrayLike, ArrayLike]]) -> list[Fix]:
+        """:meth:`locate` for many scans at once (vectorised): ``priors (S, 3)`` and
+        ``[(ranges, bearings), ...]`` of any lengths; one :class:`Fix` per scan, in order."""
+        r, b = pad_scans(scans)
+        fixes = self.locate_batch(priors, r, b).fixes()
+        return [f if len(f.assoc) == len(np.atleast_1d(sr)) else
+                replace(f, assoc=np.r_[f.assoc, np.full(len(np.atleast_1d(sr)) - len(f.assoc), -1, np.int64)])
+                for f, (sr, _) in zip(fixes, scans)]
+
     def locate_batch(self, priors: ArrayLike, ranges: ArrayLike, bearings: ArrayLike, *,
                      chunk: int = 512) -> FixBatch:
         """Fixes of ``S`` scans at once: ``priors (S, 3)``, ``ranges``/``bearings`` ``(S, N)`` padded

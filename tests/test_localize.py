@@ -164,6 +164,9 @@ def test_batch_equals_one_by_one(paper):
         scans.append((r, b))
     R, B = pad_scans(scans)
     batch = loc.locate_batch(np.array(priors), R, B, chunk=7)
+    many = loc.locate_many(np.array(priors), scans)
+    assert [f.used.tolist() for f in many] == [batch.fix(k).used.tolist() for k in range(len(scans))]
+    assert [len(f.assoc) for f in many] == [len(r) for r, _ in scans]
     for k, (p, (r, b)) in enumerate(zip(priors, scans)):
         one = loc.locate(p, r, b)
         two = batch.fix(k)
