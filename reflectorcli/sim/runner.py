@@ -22,7 +22,8 @@ import numpy as np
 from ..errors import UsageError
 from ..localize import Localizer
 from .control import LimitScheme, OffsetKalman, PidScheme
-from .estimator import Calibration, MismatchHandler, TrackingLocalizer, calibrate, make_corner_localizer
+from .estimator import (Calibration, MismatchHandler, TrackFix, TrackingLocalizer, calibrate,
+                        make_corner_localizer)
 from .mission import Mission
 from .result import LegResult, RunResult, Trace, leg_figures
 from .sensors import Lidar, Pool, Zone
@@ -118,9 +119,9 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     tracker = parts.tracker.fresh()  # fresh counters per run, same gate grid
 
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
-    step_pool = Pool(streams[0], "normal", 3 * 8192)
-    scan_noise = Pool(streams[1], "normal")
-    scan_uniform = Pool(streams[2], "uniform")
+    step_pool = Pool(streams[0], "normal", 3 * 4096)
+    scan_noise = Pool(streams[1], "normal", 4096)
+    scan_uniform = Pool(streams[2], "uniform", 4096)
 
     vp = VehicleParams(dt=dt, wheel_base=vs.wheel_base_m, max_speed=vs.speed_mps, accel=vs.accel_mps2,
                        max_turn_rate=math.radians(vs.turn_rate_deg_s), turn_accel=math.radians(vs.turn_accel_deg_s2),
@@ -191,7 +192,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     off_road = False
     distance = 0.0
     timed_out = False
-    noise = step_pool.floats(3 * 8192)
+    noise = step_pool.floats(3 * 4096)
     n_noise = len(noise)
     ni = 0
     _dt, wb, v_lim, dv_max, w_lim, dw_max, r_right, r_left, bias, lag = vp.packed
@@ -296,7 +297,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     distance += chord if chord >= 0 else -chord
                     # ---- sensors: odometer (nominal wheel travel), gyro, compass
                     if ni + 3 > n_noise:
-                        noise = step_pool.floats(3 * 8192)
+                        noise = step_pool.floats(3 * 4096)
                         ni = 0
                     odo = v * dt * (1.0 + s_odo * noise[ni])
                     gyro = wt + b_gyro + s_gyro * noise[ni + 1]
@@ -392,9 +393,13 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                                 if dec.action in ("blend", "reset"):
                                     ef = -(dec.x - ax) * cy + (dec.y - ay) * cx
                                     psi_f = (dec.heading - hs + PI) % _TWO_PI - PI
-                                    cov = fix.cov
-                                    r_e = float(cov[0, 0] * cy * cy + cov[1, 1] * cx * cx - 2 * cov[0, 1] * cx * cy)
-                                    r_p = float(cov[2, 2])
+                                    if type(fix) is TrackFix:  # plain floats, no array
+                                        r_e = fix.var_along(-cy, cx)
+                                        r_p = fix.var_heading
+                                    else:
+                                        cov = fix.cov
+                                        r_e = float(cov[0, 0] * cy * cy + cov[1, 1] * cx * cx - 2 * cov[0, 1] * cx * cy)
+                                        r_p = float(cov[2, 2])
                                     ku = kf.update(ef, psi_f, max(r_e, 1e-8), max(r_p, 1e-10))
                                     if not ku.accepted:
                                         lc["kalman_rejected"] += 1
