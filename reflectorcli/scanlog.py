@@ -21,11 +21,13 @@ Lidar logs (:func:`read_log`):
 Reflector extraction (:func:`extract_reflectors`), per frame:
 
 1. **Threshold** on intensity: given, or chosen from the whole log (:func:`choose_threshold`):
-   when most beams carry no return at all (intensity 0) the log was thresholded upstream and
-   every return counts; otherwise Kittler-Illingworth minimum-error thresholding on the log
-   intensities of the returns, which, unlike Otsu, copes with a bright class of a few beams
-   against a thousand of ordinary surfaces (Otsu only when the classes are too clean for it).
-   No threshold when the bright class is not clearly brighter (``BRIGHT_RATIO``).
+   when almost no beam carries any intensity (under ``SEGMENTED_FRACTION``) the log was
+   thresholded upstream and every return counts; otherwise Kittler-Illingworth minimum-error
+   thresholding on the log intensities of the returns, which, unlike Otsu, copes with a bright
+   class of a few beams against a thousand of ordinary surfaces (Otsu only when the classes are
+   too clean for it). The split counts only when its bright class is clearly brighter
+   (``BRIGHT_RATIO``); without one, a log where most beams are empty is taken as thresholded
+   upstream (many reflectors in view), any other has no reflectors.
 2. **Clusters** of neighbouring beams above it (a gap of one beam is bridged; a range jump larger
    than the reflector's radius starts a new cluster); clusters wider than the cylinder could be
    are rejected.
@@ -72,6 +74,8 @@ CSV_COLUMNS = ("angle_deg", "range_m", "intensity")
 #: Largest magnitude of a coordinate, range or angle in a SCANS.json (1,000 km / degrees): beyond it
 #: a value is a typo, and squares of it would overflow.
 COORD_LIMIT = 1e6
+#: A log in which fewer beams than this fraction carry any intensity was thresholded upstream.
+SEGMENTED_FRACTION = 0.1
 #: The bright class must be this many times brighter (median) than the rest to count as reflectors.
 BRIGHT_RATIO = 3.0
 _LASERSCAN = "sensor_msgs/msg/LaserScan"
@@ -537,23 +541,28 @@ def choose_threshold(frames: Sequence[LaserFrame]) -> tuple[float, str]:
     returns = inten[inten > 0]
     if len(returns) == 0:
         return math.inf, "none (no beam has any intensity)"
-    if len(returns) < 0.5 * len(inten):
-        # most beams carry nothing: the log was thresholded upstream; every return is a reflector
-        return float(returns.min()), "segmented log (background zeroed): every return"
+    segmented = (float(returns.min()), "segmented log (background zeroed): every return")
+    frac = len(returns) / len(inten)
+    if frac < SEGMENTED_FRACTION:
+        # almost every beam carries nothing: the log was thresholded upstream
+        return segmented
     logs = np.log(returns)
     t = kittler_illingworth(logs)
     method = "minimum-error (Kittler-Illingworth) on log intensity"
     if t is None:  # classes narrower than a histogram bin (clean synthetic levels): Otsu copes
         t = otsu(logs)
         method = "Otsu on log intensity"
-    if t is None:
-        return math.inf, "none (one intensity level only)"
-    lo, hi = logs[logs < t], logs[logs >= t]
-    # a retro-reflector returns several times what a diffuse surface does; a split of one
-    # broad class is not a reflector class
-    if len(lo) and len(hi) and float(np.median(hi) - np.median(lo)) < math.log(BRIGHT_RATIO):
-        return math.inf, f"none (no intensity class {BRIGHT_RATIO:g}x brighter than the rest)"
-    return float(math.exp(t)), method
+    if t is not None:
+        lo, hi = logs[logs < t], logs[logs >= t]
+        # a retro-reflector returns several times what a diffuse surface does; a split of one
+        # broad class is not a reflector class
+        if len(lo) and len(hi) and float(np.median(hi) - np.median(lo)) >= math.log(BRIGHT_RATIO):
+            return float(math.exp(t)), method
+    if frac < 0.5:
+        # no bright class among the returns, and most beams carry nothing: thresholded upstream
+        # in view of many reflectors
+        return segmented
+    return math.inf, f"none (no intensity class {BRIGHT_RATIO:g}x brighter than the rest)"
 
 
 def otsu(values: NDArray[np.float64], bins: int = 256) -> float | None:

@@ -112,6 +112,35 @@ def test_threshold_segmented_log():
     assert thr == 9000
 
 
+def test_threshold_segmented_log_with_many_reflectors_of_unequal_brightness():
+    # upstream thresholding left 80 beams of several reflectors, some 4x brighter than others;
+    # (with far more returns than SEGMENTED_FRACTION the split would be taken: give --threshold)
+    rng = np.random.default_rng(3)
+    r = np.full(len(ANGLES), np.nan)
+    i = np.zeros(len(ANGLES))
+    on = rng.choice(len(ANGLES), 80, replace=False)
+    r[on] = 2.0
+    i[on] = np.where(on % 2, 4000.0, 16000.0) * rng.uniform(0.9, 1.1, 80)
+    thr, method = choose_threshold([LaserFrame(0.0, ANGLES, r, i)])
+    assert method.startswith("segmented") and thr == i[on].min()
+
+
+def test_threshold_raw_scan_in_open_space():
+    # most beams see nothing (a large hall): the few walls in range are dim, reflectors bright
+    rng = np.random.default_rng(4)
+    frames = []
+    for k in range(10):
+        r, i = synth_frame([(1.0, 0.2), (2.0, -1.0)], dim=500.0, bright=8000.0, rng=rng, noise=0.002)
+        empty = (ANGLES > -1.5) & (ANGLES < 1.0) & (i < 2000)
+        r[empty] = np.nan
+        i[empty] = 0.0
+        frames.append(LaserFrame(float(k), ANGLES, r, i))
+    thr, method = choose_threshold(frames)
+    assert "Kittler" in method or "Otsu" in method
+    assert 500 * 1.2 < thr < 8000 * 0.8
+    assert [len(d) for d in scan_log(frames, radius=RADIUS).detections] == [2] * 10
+
+
 def test_kittler_illingworth_separates_a_small_bright_class():
     rng = np.random.default_rng(2)
     v = np.r_[rng.normal(6.0, 0.4, 5000), rng.normal(9.0, 0.2, 60)]
