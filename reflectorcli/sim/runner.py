@@ -201,6 +201,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     events = ""
 
     cos, sin, sqrt, copysign, PI = math.cos, math.sin, math.sqrt, math.copysign, math.pi  # locals: faster
+    off_append, head_append, straight_append = s_off.append, s_head.append, s_straight.append
+    slow_now = handler.slow
     for li, leg in enumerate(mission.legs):
         lc = leg_counts[li]
         leg_start.append(len(s_off))
@@ -248,7 +250,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             if v <= 1e-9:
                                 break
                         else:
-                            vc = v_slow if handler.slow else v_cruise
+                            vc = v_slow if slow_now else v_cruise
                             vb = sqrt(2.0 * a_brake * rem)
                             if vb < vc:
                                 vc = vb if vb > _CREEP else _CREEP
@@ -318,12 +320,12 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     if phase == 1:
                         along_t = (px - ax) * cx + (py - ay) * cy
                         off_t = -(px - ax) * cy + (py - ay) * cx
-                        s_off.append(off_t)
+                        off_append(off_t)
                         eh = h - hs
                         if eh > PI or eh < -PI:
                             eh = (eh + PI) % _TWO_PI - PI
-                        s_head.append(eh)
-                        s_straight.append(_TRANSIENT_M <= along_t <= length - _TRANSIENT_M)
+                        head_append(eh)
+                        straight_append(_TRANSIENT_M <= along_t <= length - _TRANSIENT_M)
                         if off_t > half_w or off_t < -half_w:
                             off_road = True
                             lc["on_road"] = False
@@ -358,6 +360,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         e_pre = -(xe - ax) * cy + (ye - ay) * cx
                         h_pre = he
                         dec = handler.decide(fix, (xe, ye, he), v)
+                        slow_now = handler.slow
                         if rec:
                             events = "scan"
                         if dec.action == "none":
