@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import UsageError
-from ..localize import Localizer
+from ..localize import Localizer, two_reflector_fix
 from .control import LimitScheme, OffsetKalman, PidScheme
 from .estimator import (Calibration, MismatchHandler, TrackFix, TrackingLocalizer, calibrate,
                         make_corner_localizer)
@@ -351,11 +351,11 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             if paper_k >= _PAPER_EVERY:
                                 # the paper's own two-reflector fix on the same scan, for comparison
                                 paper_k = 0
-                                pf = loc.paper_fix(lprior, sc.ranges, sc.bearings, fix=fix)  # type: ignore[arg-type]
+                                ppose = _paper_pose(loc, fix, sc.ranges, sc.bearings)
                                 lc["paper_scans"] += 1
-                                if pf.ok:
+                                if ppose is not None:
                                     lc["paper_fixes"] += 1
-                                    lc["paper_err2"] += (pf.x - lx) ** 2 + (pf.y - ly) ** 2
+                                    lc["paper_err2"] += (ppose[0] - lx) ** 2 + (ppose[1] - ly) ** 2
                                     lc["full_err2"] += (fix.x - lx) ** 2 + (fix.y - ly) ** 2
                         e_pre = -(xe - ax) * cy + (ye - ay) * cx
                         h_pre = he
@@ -451,6 +451,29 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
         limit_corrections=limit.corrections, pid_saturated=pid.saturated,
         wall_time_s=time.perf_counter() - t_wall,
     )
+
+
+def _paper_pose(loc: Localizer, fix: Any, ranges: np.ndarray, bearings: np.ndarray
+                ) -> tuple[float, float, float] | None:
+    """The paper's two-reflector fix on the reflectors ``fix`` associated: the nearest ahead on
+    the left (bearing in (0, 90) degrees) as A and on the right as B, as
+    :meth:`Localizer.paper_fix` chooses them; plain floats for the fast fixes."""
+    if type(fix) is not TrackFix:
+        pf = loc.paper_fix(None, ranges, bearings, fix=fix)  # type: ignore[arg-type]
+        return (pf.x, pf.y, pf.heading) if pf.ok else None
+    half = 0.5 * math.pi
+    best_l = best_r = None
+    for det, refl in zip(fix._det, fix._refl):
+        r, b = float(ranges[det]), float(bearings[det])
+        if 0.0 < b < half:
+            if best_l is None or r < best_l[0]:
+                best_l = (r, b, refl)
+        elif -half < b < 0.0:
+            if best_r is None or r < best_r[0]:
+                best_r = (r, b, refl)
+    if best_l is None or best_r is None:
+        return None
+    return two_reflector_fix(loc.xy[best_l[2]], loc.xy[best_r[2]], best_l[0], best_l[1], best_r[0], best_r[1])
 
 
 def _record(tr: dict[str, list[Any]], t: float, px: float, py: float, h: float, xe: float, ye: float, he: float,
