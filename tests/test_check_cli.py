@@ -146,7 +146,7 @@ def test_bad_inputs_exit_2(tmp_path):
 def test_help_has_example():
     res = run_cli("check", "--help")
     assert res.exit_code == 0
-    assert "Example: reflectorcli check" in res.stdout
+    assert "Example:" in res.stdout and "reflectorcli check maps/" in res.stdout
     for opt in ("--layout", "--json", "--plot", "--max-std-m", "--step-m"):
         assert opt in res.stdout
 

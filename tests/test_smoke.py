@@ -1,10 +1,22 @@
+import pytest
 from conftest import MAPS, run_cli
+
+
+COMMANDS = ["layout", "check", "run", "locate", "scan", "survey", "tune", "batch", "doctor"]
 
 
 def test_help_lists_commands():
     res = run_cli("--help")
     assert res.exit_code == 0
-    assert "layout" in res.stdout
+    for cmd in COMMANDS:
+        assert f" {cmd} " in res.stdout, cmd
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_every_command_help_has_an_example(cmd):
+    res = run_cli(cmd, "--help")
+    assert res.exit_code == 0
+    assert "Example" in res.stdout and f"reflectorcli {cmd}" in res.stdout
 
 
 def test_version():
