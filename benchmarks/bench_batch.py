@@ -4,8 +4,10 @@ and how much the tuner improves a mission with deliberately poor gains on held-o
 Run: .venv/bin/python benchmarks/bench_batch.py [--runs N] [--repeats R] [--no-dask] [--no-tune]
 
 Timings are wall-clock medians of ``--repeats`` batches, each including the start of its
-workers (what a user waits for). The machine may be shared: compare the two worker counts
-from the same invocation only.
+workers (what a user waits for); 1 and 2 workers alternate. On a shared machine the speed-up
+is only meaningful while it is otherwise idle: with Linux's per-session scheduling
+(autogroup), a busy neighbour session caps what a second worker can add, so the script prints
+the load average beside the figure.
 """
 
 from __future__ import annotations
@@ -35,24 +37,55 @@ def _stable(stats: dict) -> dict:
     return {k: v for k, v in stats.items() if k != "wall_time_s"}
 
 
-def time_batch(mission, tasks, workers: int, repeats: int) -> tuple[float, dict]:
-    times, stats = [], None
+def _spin(n: int) -> int:
+    s = 0
+    for i in range(n):
+        s += i
+    return s
+
+
+def machine_ceiling(n: int = 5_000_000) -> float:
+    """Speed-up of two processes over one on a pure-Python loop: what this machine gives a
+    second worker right now (a VM's second vCPU may be busy elsewhere)."""
+    import multiprocessing as mp
+
+    t0 = time.perf_counter()
+    _spin(n), _spin(n)
+    t1 = time.perf_counter()
+    with mp.get_context("fork").Pool(2) as pool:
+        pool.map(_spin, [n, n])
+    t2 = time.perf_counter()
+    return (t1 - t0) / (t2 - t1)
+
+
+def run_once(mission, tasks, workers: int) -> tuple[float, dict]:
+    t0 = time.perf_counter()
+    executor = SerialExecutor() if workers == 1 else PoolExecutor(workers)
+    with executor:
+        res = run_batch(mission, tasks, executor=executor)
+    return time.perf_counter() - t0, _stable(res.stats())
+
+
+def time_batches(mission, tasks, repeats: int) -> tuple[list[tuple[float, float, float]], dict[int, dict]]:
+    """Per repeat: wall time on 1 worker, on 2, and the machine's ceiling measured right after.
+    1 and 2 workers alternate, so that a burst of load from elsewhere hits both alike."""
+    rows = []
+    stats: dict[int, dict] = {}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        executor = SerialExecutor() if workers == 1 else PoolExecutor(workers)
-        with executor:
-            res = run_batch(mission, tasks, executor=executor)
-        times.append(time.perf_counter() - t0)
-        s = _stable(res.stats())
-        assert stats is None or s == stats, "statistics changed between repeats"
-        stats = s
-    return statistics.median(times), stats
+        times = {}
+        for w in (1, 2):
+            t, s = run_once(mission, tasks, w)
+            assert w not in stats or stats[w] == s, "statistics changed between repeats"
+            stats[w] = s
+            times[w] = t
+        rows.append((times[1], times[2], machine_ceiling()))
+    return rows, stats
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--runs", type=int, default=24)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--runs", type=int, default=32)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--no-dask", action="store_true", help="skip the Dask LocalCluster comparison")
     ap.add_argument("--no-tune", action="store_true", help="skip the tuning figure")
     args = ap.parse_args()
@@ -61,12 +94,19 @@ def main() -> None:
     tasks = plan_runs(mission.seed, args.runs, ranges=randomize_spec(mission))
     print(f"mission {mission.name}: {args.runs} runs per batch, median of {args.repeats}; "
           f"{default_workers()} cores visible, load average {os.getloadavg()[0]:.2f}")
-    t1, s1 = time_batch(mission, tasks, 1, args.repeats)
-    t2, s2 = time_batch(mission, tasks, 2, args.repeats)
-    print(f"{'workers':>8} {'wall s':>8} {'runs/s':>8}")
-    for w, t in ((1, t1), (2, t2)):
-        print(f"{w:>8} {t:>8.2f} {args.runs / t:>8.2f}")
-    print(f"speed-up 2 workers vs 1: {t1 / t2:.2f}x   statistics identical: {s1 == s2}")
+    rows, stats = time_batches(mission, tasks, args.repeats)
+    s1, s2 = stats[1], stats[2]
+    print(f"{'repeat':>6} {'1 worker s':>10} {'2 workers s':>11} {'speed-up':>8} {'machine ceiling':>15}")
+    for k, (a, b, c) in enumerate(rows):
+        print(f"{k:>6} {a:>10.2f} {b:>11.2f} {a / b:>7.2f}x {c:>14.2f}x")
+    t1 = statistics.median(r[0] for r in rows)
+    t2 = statistics.median(r[1] for r in rows)
+    ups = [a / b for a, b, _ in rows]
+    ceil = [c for _, _, c in rows]
+    print(f"median wall: 1 worker {t1:.2f} s ({args.runs / t1:.1f} runs/s), 2 workers {t2:.2f} s ({args.runs / t2:.1f} runs/s)")
+    print(f"speed-up 2 workers vs 1: median {statistics.median(ups):.2f}x, best {max(ups):.2f}x; "
+          f"machine ceiling (2 processes vs 1 on a pure-Python loop): median {statistics.median(ceil):.2f}x, "
+          f"best {max(ceil):.2f}x; statistics identical: {s1 == s2}; load average now {os.getloadavg()[0]:.2f}")
     print(f"cross-track RMS p50/p95/max: {s1['cross_track_rms_m']}")
 
     if not args.no_dask:

@@ -33,6 +33,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -187,6 +188,38 @@ def _call_in_worker(fn: Callable[[Any, Any], Any], task: Any) -> Any:
     return fn(_WORKER_PAYLOAD, task)
 
 
+#: Tasks kept submitted per worker (the rest wait in this process).
+WINDOW_PER_WORKER = 4
+#: How often a waiting batch looks at the Ctrl-C flag (seconds).
+_POLL_S = 0.1
+
+
+@contextmanager
+def _deferred_sigint() -> Iterator[threading.Event]:
+    """While waiting on pool futures, Ctrl-C only sets a flag that the loop checks at safe
+    points: a KeyboardInterrupt raised inside ``concurrent.futures.wait`` can leave the
+    futures' locks held, and the pool's manager thread then hangs the interpreter at exit."""
+    flag = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def on_sigint(signum: int, frame: Any) -> None:
+        flag.set()
+
+    signal.signal(signal.SIGINT, on_sigint)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _check(flag: threading.Event) -> None:
+    if flag.is_set():
+        raise KeyboardInterrupt
+
+
 def default_workers() -> int:
     """All cores this process may use."""
     try:
@@ -200,9 +233,10 @@ class PoolExecutor:
 
     Workers are forked when this process has no other threads (fast: they inherit the loaded
     modules and the payload without pickling), else started from a fork server (safe with
-    threads). A worker that dies breaks the pool: the pool is rebuilt, the runs that were in
-    flight are retried one by one in a fresh single-worker pool - a run that kills that worker
-    too is reported as failed - and the rest continue.
+    threads). At most ``WINDOW_PER_WORKER x workers`` tasks are submitted at a time. A worker
+    that dies breaks the pool: the runs that were in flight are retried one by one in a fresh
+    single-worker pool - a run that kills that worker too is reported as failed - and the rest
+    continue in a new pool. Ctrl-C is taken at safe points only (see ``_deferred_sigint``).
     """
 
     name = "pool"
@@ -243,28 +277,41 @@ class PoolExecutor:
     def map_unordered(self, fn: Callable[[Any, Any], Any], payload: Any,
                       tasks: Sequence[Any]) -> Iterator[Outcome]:
         self.start(payload)
-        remaining = list(range(len(tasks)))
-        while remaining:
+        with _deferred_sigint() as stop:
+            yield from self._run(fn, payload, tasks, stop)
+
+    def _run(self, fn: Callable[[Any, Any], Any], payload: Any, tasks: Sequence[Any],
+             stop: threading.Event) -> Iterator[Outcome]:
+        # A sliding window of submitted tasks: memory stays flat for any number of runs, and a
+        # dead worker can only have taken one of the window's tasks.
+        window = WINDOW_PER_WORKER * self.workers
+        todo = list(range(len(tasks)))  # not yet submitted, in order
+        while True:
             assert self._pool is not None
             pool = self._pool
-            futures: dict[Future[Any], int] = {pool.submit(_call_in_worker, fn, tasks[k]): k for k in remaining}
-            pending = set(futures)
+            inflight: dict[Future[Any], int] = {}
             broken = False
             try:
-                while pending:
-                    done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                    for f in sorted(done, key=lambda f: futures[f]):
+                while todo or inflight:
+                    while todo and len(inflight) < window:
+                        k = todo.pop(0)
+                        inflight[pool.submit(_call_in_worker, fn, tasks[k])] = k
+                    _check(stop)
+                    done, _ = wait(inflight, timeout=_POLL_S, return_when=FIRST_COMPLETED)
+                    for f in sorted(done, key=lambda f: inflight[f]):
+                        k = inflight[f]
                         try:
                             value = f.result()
                         except BrokenProcessPool:
                             broken = True
                             continue
-                        except Exception as exc:
-                            remaining.remove(futures[f])
-                            yield Outcome(futures[f], error=exc)
-                            continue
-                        remaining.remove(futures[f])
-                        yield Outcome(futures[f], value)
+                        except Exception as exc:  # fn let an error escape, or it did not pickle
+                            del inflight[f]
+                            yield Outcome(k, error=exc)
+                        else:
+                            del inflight[f]
+                            yield Outcome(k, value)
+                        _check(stop)
                     if broken:
                         break
             except BaseException:
@@ -272,13 +319,13 @@ class PoolExecutor:
                 raise
             if not broken:
                 return
-            # Which task killed its worker is unknown. The pool hands tasks out in submission
-            # order, at most 2 x workers + 1 at a time (running + queued), so the culprit is
-            # among the first that many unfinished ones: retry those alone, one by one.
+            # Which task killed its worker is unknown, but it was one of those in flight: retry
+            # them alone, one by one (a task that kills that worker too has failed), then go on.
+            suspects = sorted(inflight.values())
             self._abandon()
-            for k in remaining[: 2 * self.workers + 1]:
+            for k in suspects:
                 yield self._isolated(fn, payload, tasks[k], k)
-                remaining.remove(k)
+                _check(stop)
             self._pool = self._new_pool(payload, self.workers)
 
     def _isolated(self, fn: Callable[[Any, Any], Any], payload: Any, task: Any, k: int) -> Outcome:
@@ -589,7 +636,12 @@ def percentiles(values: Iterable[float]) -> dict[str, float | None]:
     if arr.size == 0:
         return {"p50": None, "p95": None, "max": None}
     p50, p95 = np.percentile(arr, [50, 95])
-    return {"p50": float(p50), "p95": float(p95), "max": float(arr.max())}
+    return {"p50": _round(p50), "p95": _round(p95), "max": _round(arr.max())}
+
+
+def _round(v: Any) -> float:
+    """Statistics to 9 decimals: no 0.030000000000000002 in reports (and still byte-stable)."""
+    return round(float(v), 9) + 0.0
 
 
 def _get(summary: Mapping[str, Any], dotted: str) -> Any:
@@ -634,7 +686,7 @@ def aggregate(records: Sequence[RunRecord], *, planned: int | None = None, inter
         "failed": n - ok,
         "cross_track_rms_m": percentiles(col("tracking.cross_track_rms_m")),
         "position_rms_m": percentiles(col("localization.position_rms_m")),
-        "mismatch_events": {"mean": float(np.mean(mism)) if mism else None,
+        "mismatch_events": {"mean": _round(np.mean(mism)) if mism else None,
                             "max": float(max(mism)) if mism else None},
         "wall_time_s": float(wall_time_s),
         "planned": planned if planned is not None else n,
@@ -652,7 +704,7 @@ def aggregate(records: Sequence[RunRecord], *, planned: int | None = None, inter
 
 
 def _mean(values: Sequence[float]) -> float | None:
-    return float(np.mean(values)) if values else None
+    return _round(np.mean(values)) if values else None
 
 
 # ===================================================================================== per-run CSV

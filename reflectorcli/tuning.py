@@ -104,15 +104,18 @@ class Evaluation:
     score: float
 
     def figures(self) -> dict[str, Any]:
-        """The ``before``/``after``/step figures of ``tune --json``."""
+        """The ``before``/``after``/step figures of ``tune --json`` (None where no run gave one)."""
+        def j(v: float) -> float | None:
+            return v if math.isfinite(v) else None
+
         return {
-            "cross_track_rms_m": self.cross_track_rms_m,
-            "cross_track_p95_m": self.cross_track_p95_m,
-            "cross_track_max_m": self.cross_track_max_m,
-            "heading_rms_deg": self.heading_rms_deg,
-            "position_rms_m": self.position_rms_m,
-            "effort_deg_per_m": self.effort,
-            "score": self.score,
+            "cross_track_rms_m": j(self.cross_track_rms_m),
+            "cross_track_p95_m": j(self.cross_track_p95_m),
+            "cross_track_max_m": j(self.cross_track_max_m),
+            "heading_rms_deg": j(self.heading_rms_deg),
+            "position_rms_m": j(self.position_rms_m),
+            "effort_deg_per_m": j(self.effort),
+            "score": j(self.score),
             "runs": self.runs,
             "ok": self.ok,
             "errors": self.errors,
@@ -213,7 +216,7 @@ def _effort(summary: Mapping[str, Any]) -> float:
         v = control.get("correction_tv_deg_per_m")
         if isinstance(v, (int, float)) and math.isfinite(v):
             return float(v)
-    v = summary.get("tracking", {}).get("heading_rms_deg", 0.0)
+    v = (summary.get("tracking") or {}).get("heading_rms_deg", 0.0)
     return float(v) if isinstance(v, (int, float)) and math.isfinite(v) else 0.0
 
 
@@ -232,14 +235,13 @@ def _score_records(gains: Gains, records: Sequence[RunRecord], *, effort_weight:
             errors += 1
             penalties += FAIL_PENALTY_M
             continue
-        tr = r.summary.get("tracking", {})
-        xt.append(float(tr.get("cross_track_rms_m", FAIL_PENALTY_M)))
-        p95.append(float(tr.get("cross_track_p95_m", math.nan)))
-        mx.append(float(tr.get("cross_track_max_m", math.nan)))
-        hd.append(float(tr.get("heading_rms_deg", math.nan)))
-        pos_v = r.summary.get("localization", {}).get("position_rms_m")
-        if isinstance(pos_v, (int, float)) and math.isfinite(pos_v):
-            pos.append(float(pos_v))
+        tr = r.summary.get("tracking") or {}
+        rms = _f(tr.get("cross_track_rms_m"))
+        xt.append(rms if math.isfinite(rms) else FAIL_PENALTY_M)
+        p95.append(_f(tr.get("cross_track_p95_m")))
+        mx.append(_f(tr.get("cross_track_max_m")))
+        hd.append(_f(tr.get("heading_rms_deg")))
+        pos.append(_f((r.summary.get("localization") or {}).get("position_rms_m")))
         eff.append(_effort(r.summary))
         if r.ok:
             ok += 1
@@ -250,13 +252,21 @@ def _score_records(gains: Gains, records: Sequence[RunRecord], *, effort_weight:
     def mean(v: list[float]) -> float:
         a = np.array(v, dtype=float)
         a = a[np.isfinite(a)]
-        return float(a.mean()) if a.size else math.nan
+        return round(float(a.mean()), 9) + 0.0 if a.size else math.nan
 
     xt_mean = mean(xt) if xt else FAIL_PENALTY_M
     eff_mean = mean(eff) if eff else 0.0
     score = (sum(xt) + errors * FAIL_PENALTY_M) / max(n, 1) + effort_weight * eff_mean + penalties / max(n, 1)
-    return Evaluation(gains, n, ok, errors, xt_mean, mean(p95), float(np.nanmax(mx)) if mx else math.nan,
-                      mean(hd), mean(pos), eff_mean, float(score))
+    finite_mx = [v for v in mx if math.isfinite(v)]
+    return Evaluation(gains, n, ok, errors, xt_mean, mean(p95), max(finite_mx) if finite_mx else math.nan,
+                      mean(hd), mean(pos), eff_mean, round(float(score), 9) + 0.0)
+
+
+def _f(v: Any) -> float:
+    """A summary figure as a float; NaN for a missing or non-finite one (the summary writes None)."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        return math.nan
+    return float(v)
 
 
 def evaluate(mission: Any, gains: Gains, *, seeds_base: int, runs: int, executor: Any, first_index: int = 0,

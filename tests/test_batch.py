@@ -195,7 +195,7 @@ def test_aggregate_figures():
     assert stats["ok"] == sum(r.summary["reached_goal"] for r in recs[:-1])
     assert stats["failed"] == 21 - stats["ok"]
     assert stats["cross_track_rms_m"]["p50"] == pytest.approx(float(np.median(rms)))
-    assert stats["cross_track_rms_m"]["max"] == max(rms)
+    assert stats["cross_track_rms_m"]["max"] == pytest.approx(max(rms), abs=1e-9)
     assert stats["mismatch_events"]["mean"] == pytest.approx(
         np.mean([r.summary["localization"]["mismatch_events"] for r in recs[:-1]]))
     assert stats["errors"] == [{"index": 20, "seed": 23, "error": "ValueError: x"}]
