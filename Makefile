@@ -21,7 +21,9 @@ demo: $(STAMP)
 	$(BIN)/reflectorcli check maps/paper-1m.yaml --layout out/paper-1m.layout.yaml --plot out/paper-1m.coverage.svg
 	$(BIN)/reflectorcli run missions/pick-run.yaml --plot out/pick-run.svg --trace out/pick-run.trace.csv
 	$(BIN)/reflectorcli survey maps/paper-1m.yaml --format csv,html,svg,dxf,imk -o out/survey
-	@echo "demo outputs in out/: layout, coverage and mission drawings, trace, survey sheets"
+	$(BIN)/reflectorcli tune missions/tune-poor-gains.yaml -o out/tuned.yaml
+	$(BIN)/reflectorcli batch out/tuned.yaml --runs 20 -o out/runs.csv --plot out/runs.svg
+	@echo "demo outputs in out/: layout, coverage and mission drawings, trace, survey sheets, tuned mission, batch runs"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -n 2
