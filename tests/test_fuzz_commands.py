@@ -163,3 +163,20 @@ def test_fuzz_scan_on_mutated_csv_logs(tmp_path):
     base = run_cli("scan", tmp_path / "log.csv", "--json")
     assert base.exit_code == 0, base.stderr
     fuzz(text, tmp_path / "edited.csv", n_cases(200), lambda p: ("scan", p, "--json"), "scan-csv")
+
+
+# ------------------------------------------------------------------ missions through batch/tune
+SHORT_MISSIONS = [m for m in MISSIONS if m.stem in ("fine-shuttle", "tune-poor-gains")]
+
+
+@pytest.mark.parametrize("src", SHORT_MISSIONS, ids=[m.stem for m in SHORT_MISSIONS])
+def test_fuzz_batch_on_mutated_missions(tmp_path, src):
+    fuzz(_mission_text(src), tmp_path / src.name, n_cases(20),
+         lambda p: ("batch", p, "--runs", "2", "--workers", "1", "--json"), f"batch-{src.name}")
+
+
+def test_fuzz_tune_on_mutated_missions(tmp_path):
+    src = ROOT / "missions" / "tune-poor-gains.yaml"
+    fuzz(_mission_text(src), tmp_path / src.name, n_cases(12),
+         lambda p: ("tune", p, "--seeds", "1", "--check-seeds", "1", "--kp-values", "1,2",
+                    "--ki-values", "0.01", "--kd-values", "0.1", "--workers", "1", "--json"), "tune")

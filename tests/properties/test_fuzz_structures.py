@@ -92,3 +92,39 @@ def test_any_map_structure_gets_an_answer_not_a_crash(tmp_path_factory, doc):
         if res.exit_code == 2:
             assert LOCATED.match(res.stderr.splitlines()[0]), res.stderr
             break
+
+
+# ------------------------------------------------------------------------------------ missions
+ROOT = Path(__file__).resolve().parents[2]
+MISSION_SRC = ROOT / "missions" / "fine-shuttle.yaml"
+
+
+@st.composite
+def missions_strategy(draw):
+    """The fine-shuttle mission (map path absolute) with one to three leaves replaced or deleted."""
+    doc = yaml.safe_load(MISSION_SRC.read_text())
+    doc["map"] = str((MISSION_SRC.parent / doc["map"]).resolve())
+    for _ in range(draw(st.integers(1, 3))):
+        paths = [p for p in _paths(doc) if p and p != ("map",)]
+        path = draw(st.sampled_from(paths))
+        parent = doc
+        for key in path[:-1]:
+            parent = parent[key]
+        if draw(st.booleans()) and isinstance(parent, dict):
+            del parent[path[-1]]
+        else:
+            parent[path[-1]] = draw(st.one_of(values, st.sampled_from(
+                [0.0, -0.5, 1e-6, 1e6, 0.99, 50.0, "pid", "limit", "CHG1", "P1", "n_0_0"])))
+    return doc
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
+@given(doc=missions_strategy())
+def test_any_mission_structure_gets_an_answer_not_a_crash(tmp_path_factory, doc):
+    path = tmp_path_factory.mktemp("fzm") / "mission.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False))
+    res = run_cli("run", path, "--json")
+    assert res.exit_code in (0, 1, 2), (res.exit_code, res.stderr)
+    assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr
+    if res.exit_code == 2:
+        assert LOCATED.match(res.stderr.splitlines()[0]), res.stderr
