@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import json
 import math
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -12,7 +14,7 @@ import typer
 
 from .common import EXIT_FAIL, app, emit_json, err, handled, out
 
-__all__ = ["locate_cmd", "load_reflector_source", "fix_json"]
+__all__ = ["locate_cmd", "load_reflector_source", "fix_json", "fixes_json"]
 
 #: Scans per vectorised batch: bounds memory (a few kB per scan) while keeping numpy busy.
 CHUNK = 4096
@@ -70,6 +72,59 @@ def fix_json(fix: Any, ids_of: Any) -> dict[str, Any]:
     }
 
 
+def _num(v: float | None) -> str:
+    return "null" if v is None else repr(v)
+
+
+def fixes_json(fb: Any, ids_of: Any) -> list[str]:
+    """The JSON text of every fix of a :class:`~reflectorcli.localize.FixBatch`, byte for byte
+    ``json.dumps(fix_json(fb.fix(i), ids_of))``, built from the batch's arrays.
+
+    Making a :class:`~reflectorcli.localize.Fix` and a dict per scan and letting ``json.dumps``
+    walk them cost as much as the fixes themselves; here the ids are encoded once per reflector
+    used and each scan is one format of plain floats.
+    """
+    import numpy as np
+
+    from ..localize import REASONS
+
+    S = len(fb)
+    if not S:
+        return []
+    assoc = fb.assoc
+    mask = (assoc >= 0) & (np.arange(assoc.shape[1])[None, :] < fb.n_det[:, None])
+    flat = assoc[mask]  # row-major: each scan's reflectors in detection order, as Fix.used
+    ends = np.cumsum(mask.sum(1)).tolist()
+    uniq, inv = np.unique(flat, return_inverse=True)
+    enc = np.array([json.dumps(s, ensure_ascii=False) for s in ids_of(uniq)] or [""], dtype=object)
+    used = enc[inv.ravel()].tolist() if len(flat) else []
+    reasons = [json.dumps(r, ensure_ascii=False) for r in REASONS]
+    ok = fb.ok.tolist()
+    pose = fb.pose.tolist()
+    std = fb.std_m.tolist()
+    chi2 = fb.chi2.tolist()
+    rej = fb.rejected.tolist()
+    code = fb.code.tolist()
+    dof = fb.dof.tolist()
+    degrees, isfinite = math.degrees, math.isfinite
+    parts = []
+    start = 0
+    for i in range(S):
+        end = ends[i]
+        ids = ", ".join(used[start:end])
+        start = end
+        c2 = chi2[i]
+        tail = (f'"used": [{ids}], "rejected": {int(rej[i])}, "reason": {reasons[code[i]]}, '
+                f'"chi2": {_num(_g6(c2)) if isfinite(c2) else "null"}, "dof": {int(dof[i])}}}')
+        if ok[i]:
+            x, y, h = pose[i]
+            parts.append(f'{{"ok": true, "x": {_num(_r6(x))}, "y": {_num(_r6(y))}, '
+                         f'"heading_deg": {_num(_r6(degrees(h)))}, "std_m": {_num(_g6(std[i]))}, ' + tail)
+        else:
+            parts.append('{"ok": false, "x": null, "y": null, "heading_deg": null, "std_m": null, ' + tail)
+    return parts
+
+
 @app.command("locate")
 def locate_cmd(
     layout_file: Annotated[Path, typer.Argument(metavar="LAYOUT",
@@ -124,42 +179,50 @@ def locate_cmd(
         loc = Localizer.from_layout(lay, lidar, prior_position_gate_m=gate_m,
                                     prior_heading_gate_rad=math.radians(heading_gate_deg))
         t1 = time.perf_counter()
-        fixes = []
+        batches = []
         for s in range(0, len(scans), CHUNK):
             e = min(s + CHUNK, len(scans))
             n = int(scans.counts[s:e].max()) if e > s else 0
-            fb = loc.locate_batch(scans.priors[s:e], scans.ranges[s:e, : max(n, 1)], scans.bearings[s:e, : max(n, 1)])
-            fixes.extend(fb.fixes())
+            batches.append(loc.locate_batch(scans.priors[s:e], scans.ranges[s:e, : max(n, 1)],
+                                            scans.bearings[s:e, : max(n, 1)]))
         t2 = time.perf_counter()
-        n_ok = sum(f.ok for f in fixes)
-        code = 0 if n_ok == len(fixes) else EXIT_FAIL
+        n_ok = sum(int(fb.ok.sum()) for fb in batches)
+        code = 0 if n_ok == len(scans) else EXIT_FAIL
         if json_out:
-            emit_json({"fixes": [fix_json(f, loc.ids_of) for f in fixes]})
+            # emit_json's bytes ({"fixes": [...]} through json.dumps), assembled from per-fix texts
+            sys.stdout.write('{"fixes": [' + ", ".join(t for fb in batches for t in fixes_json(fb, loc.ids_of)) + "]}\n")
+            sys.stdout.flush()
             raise typer.Exit(code)
         from rich.table import Table
 
-        tab = Table(title=f"{len(fixes):,} scans · {n_ok:,} fixed · {len(fixes) - n_ok:,} refused · "
+        from ..localize import REASONS
+
+        S = len(scans)
+        ok_all = np.concatenate([fb.ok for fb in batches]) if batches else np.zeros(0, bool)
+        code_all = np.concatenate([fb.code for fb in batches]) if batches else np.zeros(0, np.int64)
+        std_all = np.concatenate([fb.std_m for fb in batches]) if batches else np.zeros(0)
+        shown = [fb.fix(i) for fb in batches for i in range(min(len(fb), max_rows))][:max_rows]
+        tab = Table(title=f"{S:,} scans · {n_ok:,} fixed · {S - n_ok:,} refused · "
                           f"{len(lay):,} reflectors · {(t2 - t1) * 1e3:.1f} ms to fix (load {(t1 - t0) * 1e3:.0f} ms)",
                     title_justify="left", show_edge=False)
         for col in ("scan", "ok", "x m", "y m", "heading °", "std mm", "used", "rejected", "reason"):
             tab.add_column(col, justify="left" if col in ("ok", "reason") else "right")
-        for k, f in enumerate(fixes[:max_rows]):
+        for k, f in enumerate(shown):
             if f.ok:
                 tab.add_row(str(k), "[green]yes[/]", f"{f.x:.4f}", f"{f.y:.4f}", f"{math.degrees(f.heading):.3f}",
                             f"{f.std_m * 1e3:.2f}", str(len(f.used)), str(f.rejected), "")
             else:
                 tab.add_row(str(k), "[red]no[/]", "", "", "", "", str(len(f.used)), str(f.rejected), f.reason)
         out.print(tab)
-        if len(fixes) > max_rows:
-            out.print(f"… {len(fixes) - max_rows:,} more scans (see --json or --rows)")
-        if fixes:
-            reasons: dict[str, int] = {}
-            for f in fixes:
-                if not f.ok:
-                    reasons[f.reason] = reasons.get(f.reason, 0) + 1
-            for reason, n in sorted(reasons.items(), key=lambda kv: -kv[1]):
-                out.print(f"refused {n:,}: {reason}", markup=False)
-            std = np.array([f.std_m for f in fixes if f.ok])
+        if S > max_rows:
+            out.print(f"… {S - max_rows:,} more scans (see --json or --rows)")
+        if S:
+            n_code = np.bincount(code_all[~ok_all], minlength=len(REASONS))
+            # most frequent first; ties in order of first occurrence, as the per-fix count did
+            refused = [c for c in range(len(REASONS)) if n_code[c]]
+            for c in sorted(refused, key=lambda c: (-n_code[c], int(np.argmax(code_all == c)))):
+                out.print(f"refused {int(n_code[c]):,}: {REASONS[c]}", markup=False)
+            std = std_all[ok_all]
             if len(std):
                 out.print(f"position std: median {np.median(std) * 1e3:.2f} mm, max {std.max() * 1e3:.2f} mm")
         raise typer.Exit(code)
