@@ -22,7 +22,7 @@ road's direction; the vehicle's heading loop then steers to it. They run once pe
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 __all__ = ["LimitScheme", "PidScheme", "OffsetKalman", "KalmanUpdate"]
 
@@ -119,8 +119,12 @@ class PidScheme:
         return math.radians(deg)
 
 
-@dataclass(frozen=True)
-class KalmanUpdate:
+class KalmanUpdate(NamedTuple):
+    """The filter's state after one measurement, and whether the measurement was accepted.
+
+    (A named tuple: one is made per scan, and it is several times cheaper than a frozen dataclass.)
+    """
+
     offset: float
     heading: float
     accepted: bool

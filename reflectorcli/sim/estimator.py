@@ -114,7 +114,7 @@ def make_corner_localizer(localizer: Localizer, corners: np.ndarray) -> Localize
                      prior_position_gate_m=0.1)
 
 
-@dataclass
+@dataclass(slots=True)
 class FixDecision:
     """What the AGV does with one scan's fix."""
 
@@ -230,9 +230,7 @@ class TrackingLocalizer:
             rl, bl, pos = r[sel].tolist(), b[sel].tolist(), sel.tolist()
         else:
             rl, bl, pos = r.tolist(), b.tolist(), list(range(n))
-        g = self._grid
-        slot0, slot1, xs, ys = g.slot0_l, g.slot1_l, g.xs, g.ys
-        gx0, gy0, inv, nx, ny, gate2, two = g.x0, g.y0, 1.0 / g.c, g.nx, g.ny, g.gate2, g.two
+        slot0, slot1, xs, ys, gx0, gy0, inv, nx, ny, gate2, two = self._grid.packed
         x0, y0, h0 = prior
         ch, sh = math.cos(h0), math.sin(h0)
         sr2, sb2 = self.sr2, self.sb2
@@ -241,9 +239,8 @@ class TrackingLocalizer:
         used: list[tuple[float, float, float, float, float]] = []
         det: list[int] = []
         refl: list[int] = []
-        for j in range(len(rl)):
-            rr = rl[j]
-            bb = bl[j]
+        det_append, refl_append = det.append, refl.append
+        for rr, bb, p in zip(rl, bl, pos):
             px = rr * cos(bb)
             py = rr * sin(bb)
             mx = x0 + ch * px - sh * py
@@ -256,32 +253,39 @@ class TrackingLocalizer:
             c = slot0[key]
             if c < 0:
                 continue
-            qx, qy = xs[c], ys[c]
-            d2 = (qx - mx) ** 2 + (qy - my) ** 2
+            qx = xs[c]
+            qy = ys[c]
+            ddx = qx - mx
+            ddy = qy - my
+            d2 = ddx * ddx + ddy * ddy
             if two:
                 c1 = slot1[key]
                 if c1 >= 0:
-                    d21 = (xs[c1] - mx) ** 2 + (ys[c1] - my) ** 2
+                    ddx = xs[c1] - mx
+                    ddy = ys[c1] - my
+                    d21 = ddx * ddx + ddy * ddy
                     if d21 < d2:
                         c, qx, qy, d2 = c1, xs[c1], ys[c1], d21
             if d2 > gate2:
                 continue
             if c in refl:
                 return None  # two detections on one reflector: let the full localizer sort it out
-            w = 1.0 / (sr2 + sb2 * rr * rr)
+            w = 1.0 / (sr2 + sb2 * rr * rr)  # (sb2 * rr) * rr, as before: same bits
             W += w
-            Spx += w * px
-            Spy += w * py
+            wpx = w * px
+            wpy = w * py
+            Spx += wpx
+            Spy += wpy
             Sqx += w * qx
             Sqy += w * qy
-            Sxx += w * px * qx
-            Syy += w * py * qy
-            Sxy += w * px * qy
-            Syx += w * py * qx
+            Sxx += wpx * qx
+            Syy += wpy * qy
+            Sxy += wpx * qy
+            Syx += wpy * qx
             Srr += w * rr * rr
             used.append((px, py, qx, qy, w))
-            det.append(pos[j])
-            refl.append(c)
+            det_append(p)
+            refl_append(c)
         nm = len(used)
         if nm < 3:
             return None
@@ -413,6 +417,9 @@ class _GateGrid:
         self.slot1_l = slot1.tolist() if self.two else []
         self.xs = xy[:, 0].tolist()
         self.ys = xy[:, 1].tolist()
+        #: what the fast fix reads, in one tuple (one attribute lookup per scan)
+        self.packed = (self.slot0_l, self.slot1_l, self.xs, self.ys, self.x0, self.y0, 1.0 / c, nx, ny,
+                       self.gate2, self.two)
 
     def match(self, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
         """Index of the reflector within the gate of each point, or -1."""

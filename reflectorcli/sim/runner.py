@@ -215,6 +215,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
             ax, ay = straight.a
             length = straight.length
             half_w = 0.5 * straight.width
+            s_lo, s_hi = _TRANSIENT_M, length - _TRANSIENT_M
             # --- turn on the spot to the straight's direction, then drive it
             for phase in (0, 1):
                 if phase == 0:
@@ -325,7 +326,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         if eh > PI or eh < -PI:
                             eh = (eh + PI) % _TWO_PI - PI
                         head_append(eh)
-                        straight_append(_TRANSIENT_M <= along_t <= length - _TRANSIENT_M)
+                        straight_append(s_lo <= along_t <= s_hi)
                         if off_t > half_w or off_t < -half_w:
                             off_road = True
                             lc["on_road"] = False

@@ -424,9 +424,21 @@ class Lidar:
             dx = dy = np.zeros(0)
             n_vis = 0
         else:
-            cell = self._lookup(x, y)
-            dx, dy, ok = self._in_reach(cell, x, y)
-            self._line_of_sight(cell, x, y, ok)
+            # _lookup and _in_reach, inlined (the per-scan path)
+            c = self.cell
+            key = (math.floor(x / c), math.floor(y / c))
+            cell = self._cells.get(key)
+            if cell is None:
+                cell = self._cells[key] = self._cell(*key)
+            dx = cell.xs - x
+            dy = cell.ys - y
+            r2 = dx * dx
+            r2 += dy * dy
+            ok = r2 <= self.reach2
+            if cell.near:
+                ok &= r2 >= self.min2
+            if cell.pairs:
+                self._line_of_sight(cell, x, y, ok)
             if self.miss_prob > 0:
                 n_vis = int(np.count_nonzero(ok))
                 ok &= uniform.take(len(ok)) >= self.miss_prob
