@@ -117,6 +117,52 @@ def test_locate_many_scans_batched(tmp_path, paper):
     assert np.sqrt(np.mean(np.square(err))) < 0.01
 
 
+def test_locate_json_bytes_are_the_per_scan_reference(tmp_path, paper):
+    """The --json output built from the batch arrays, byte for byte: the previous implementation
+    (a ``Fix`` and a ``fix_json`` dict per scan through ``json.dumps``), and per scan the
+    one-scan ``Localizer.locate``, on a few hundred scans with refusals."""
+    from reflectorcli.cli.locate import CHUNK, fix_json, load_reflector_source
+    from reflectorcli.localize import Localizer, simulate_detections
+    from reflectorcli.scanlog import load_scans
+
+    topo, lay = paper
+    rng = np.random.default_rng(11)
+    scans = []
+    for k in range(300):
+        t = np.array([rng.uniform(1, 29), 3.0 * rng.integers(0, 3), rng.uniform(-3, 3)])
+        r, b, _ = simulate_detections(lay.xy, t, rng, range_std_m=topo.lidar.range_noise,
+                                      bearing_std_rad=topo.lidar.bearing_noise, max_range_m=8.0,
+                                      n_false=int(rng.integers(0, 4)), miss_prob=0.1)
+        off = 0.6 if k % 37 == 5 else 0.02  # some priors wrong: refused
+        keep = 1 if k % 41 == 7 else (0 if k % 53 == 9 else len(r))  # too few detections: refused
+        scans.append({"prior": [round(float(t[0]) + off, 4), round(float(t[1]) - 0.02, 4),
+                                round(math.degrees(t[2]) + 0.3, 3)],
+                      "detections": [[round(float(a), 4), round(math.degrees(float(c)), 4)]
+                                     for a, c in zip(r[:keep], b[:keep])]})
+    p = write_scans(tmp_path, scans)
+    res = run_cli("locate", PAPER, p, "--json")
+    assert res.exit_code == 1
+    lay2, lidar, _ = load_reflector_source(PAPER)
+    loc = Localizer.from_layout(lay2, lidar, prior_position_gate_m=None, prior_heading_gate_rad=math.radians(3.0))
+    ss = load_scans(p)
+    old = []
+    for s in range(0, len(ss), CHUNK):
+        e = min(s + CHUNK, len(ss))
+        n = max(int(ss.counts[s:e].max()), 1)
+        old.extend(fix_json(f, loc.ids_of) for f in loc.locate_batch(ss.priors[s:e], ss.ranges[s:e, :n],
+                                                                       ss.bearings[s:e, :n]).fixes())
+    assert sum(not f["ok"] for f in old) >= 10 and sum(f["ok"] for f in old) >= 250
+    assert res.stdout == json.dumps({"fixes": old}, ensure_ascii=False, allow_nan=False) + "\n"
+    got = res.json()["fixes"]
+    for k, s in enumerate(scans):
+        if not s["detections"]:
+            continue  # (a one-scan call without detections reports chi2 null, a batch row 0.0)
+        d = np.array(s["detections"], float)
+        pr = s["prior"]
+        one = fix_json(loc.locate((pr[0], pr[1], math.radians(pr[2])), d[:, 0], np.radians(d[:, 1])), loc.ids_of)
+        assert json.dumps(got[k]) == json.dumps(one), k
+
+
 def test_locate_noise_options(tmp_path, paper):
     _, lay = paper
     p = write_scans(tmp_path, [{"prior": [5.3, 0.1, 0], "detections": scan_of(lay, (5.3, 0.1, 0.0))}])

@@ -339,6 +339,129 @@ def test_load_scans_errors_are_located(tmp_path, text, where):
     assert re.search(where, str(exc.value)), str(exc.value)
 
 
+def _both_paths(monkeypatch, p):
+    """``load_scans`` through the bulk reader, and through json.loads (the bulk reader off)."""
+    from reflectorcli import scanlog
+
+    bulk = load_scans(p)
+    with monkeypatch.context() as m:
+        m.setattr(scanlog, "_bulk_scans", lambda data: None)
+        ref = load_scans(p)
+    return bulk, ref
+
+
+def _same(a, b):
+    for f in ("priors", "ranges", "bearings", "counts"):
+        x, y = getattr(a, f), getattr(b, f)
+        assert x.shape == y.shape and x.dtype == y.dtype, f
+        # bit for bit, signs of zeros included
+        assert np.array_equal(x, y, equal_nan=True) and np.array_equal(np.signbit(x), np.signbit(y)), f
+
+
+def _random_scans_text(rng, forms, n):
+    """A SCANS.json text of ``n`` scans with numbers drawn from ``forms`` and random whitespace."""
+    ws = [" ", "", "\n", "\r\n", "\t", "  \n  "]
+
+    def w():
+        return ws[rng.integers(len(ws))]
+
+    def num():
+        if rng.random() < 0.3:
+            return forms[rng.integers(len(forms))]
+        return repr(round(float(rng.uniform(-200, 200)), int(rng.integers(0, 9))))
+
+    def rnum():
+        return repr(round(float(rng.uniform(0.01, 40)), int(rng.integers(1, 7)))) if rng.random() < 0.9 else "7"
+
+    scans = []
+    for k in range(n):
+        prior = f"[{w()}{num()}{w()},{w()}{num()}{w()},{w()}{num()}{w()}]"
+        dets = f",{w()}".join(f"[{w()}{rnum()},{w()}{num()}{w()}]" for _ in range(int(rng.integers(0, 12))))
+        parts = [f'"prior"{w()}:{w()}{prior}', f'"detections"{w()}:{w()}[{w()}{dets}{w()}]']
+        if k % 3 == 0:
+            parts.reverse()
+        scans.append("{" + w() + f",{w()}".join(parts) + w() + "}")
+    return "\n{ \"scans\" :[" + ",\n".join(scans) + "]}\n"
+
+
+#: Number forms JSON allows; json.loads gives ints for the integer ones (so "-0" is 0.0, not -0.0).
+_FORMS = ["0", "-0", "-0.0", "0.0", "7", "-12", "3.25", "-0.5", "1e-3", "2.5E+2", "-4e1", "0e0", "1E400",
+          "0.12345678901234567", "123456789012345678", "1.0000000000000002", "9007199254740993",
+          "179.99999999999997", "0.1", "0.30000000000000004", "1" + "0" * 30 + ".5", "5." + "3" * 40,
+          "-" + "9" * 30, "2.2250738585072014e-308", "4.9e-324"]
+
+
+def test_bulk_numbers_are_json_loads_numbers():
+    """Every number form JSON allows, any whitespace, either key order: the floats json.loads
+    gives, bit for bit (signs of zeros included)."""
+    import json
+
+    from reflectorcli import scanlog
+
+    text = _random_scans_text(np.random.default_rng(7), _FORMS, 300)
+    got = scanlog._bulk_scans(text.encode())
+    assert got is not None
+    scans = json.loads(text)["scans"]
+    want = (np.array([s["prior"] for s in scans], float),
+            np.array([d for s in scans for d in s["detections"]], float).reshape(-1, 2),
+            np.array([len(s["detections"]) for s in scans]))
+    assert want[1].shape[0] > 1000
+    for g, w in zip(got, want):
+        assert g.shape == w.shape
+        assert np.array_equal(g, w) and np.array_equal(np.signbit(g), np.signbit(w))
+
+
+def test_bulk_reader_matches_json_loads(tmp_path, monkeypatch):
+    """The whole ScanSet, through the bulk reader and through json.loads: identical."""
+    from reflectorcli import scanlog
+
+    text = _random_scans_text(np.random.default_rng(8), _FORMS[:12] + _FORMS[15:16] + _FORMS[17:20], 300)
+    p = tmp_path / "s.json"
+    p.write_bytes(text.encode())
+    assert scanlog._bulk_scans(p.read_bytes()) is not None  # the bulk path really ran
+    bulk, ref = _both_paths(monkeypatch, p)
+    assert len(bulk) == 300 and bulk.counts.sum() > 1000
+    _same(bulk, ref)
+    for text in ('{"scans": []}', '{"scans":[{"detections":[],"prior":[1,2,3]}]}'):
+        p.write_text(text)
+        assert scanlog._bulk_scans(p.read_bytes()) is not None
+        _same(*_both_paths(monkeypatch, p))
+
+
+@pytest.mark.parametrize("bad", ["01", "-01", "00", "1.", ".5", "+1", "1e", "1e+", "-", "--1", "1e5e5", "1.2.3",
+                                 "1e5.3", "1-2", "e5", "NaN", "Infinity", "true", "null", '"1"', "0x1F", "1_0"])
+def test_bulk_reader_leaves_anything_else_to_json(bad):
+    """Not a JSON number, or not a number: the bulk reader declines (json.loads then says where)."""
+    from reflectorcli import scanlog
+
+    assert scanlog._bulk_scans(b'{"scans": [{"prior": [1, 2, 3], "detections": [[1.5, 2.5]]}]}') is not None
+    doc = '{"scans": [{"prior": [1, 2, 3], "detections": [[1.5, %s]]}]}' % bad
+    assert scanlog._bulk_scans(doc.encode()) is None
+    for doc in ('{"scans": [{"prior": [1, 2, 3], "detections": [[1.5, 2]]}], "x": 1}',
+                '{"scans": [{"prior": [1, 2, 3], "prior": [1, 2, 3], "detections": []}]}',
+                '{"scans": [{"prior": [1, 2], "detections": []}]}',
+                '{"scans": [{"prior": [1, 2, 3], "detections": [[1, 2, 3]]}]}',
+                '{"scans": [{"prior": [1, 2, 3], "detections": [[1, 2],]}]}',
+                '{"scans": [{"pri\\u006fr": [1, 2, 3], "detections": []}]}',
+                '\ufeff{"scans": []}', '{"scans": [], }', '{"scans": [{"prior": [1, 2, 3], "detections": [[1, 2]]}]'):
+        assert scanlog._bulk_scans(doc.encode()) is None, doc
+
+
+@pytest.mark.parametrize("text, where", [
+    ('{"scans": [\n{"prior": [1, 2, 0],\n "detections": [[1, 2], [-0.5, 2]]}]}',
+     r"s\.json:3: scans\[0\]\.detections\[1\]\[0\]: range must be positive, got -0\.5"),
+    ('{"scans": [\n{"prior": [1, 2, 0],\n "detections": [[1, 2]]},\n{"prior": [1, 2, 1e400], "detections": []}]}',
+     r"s\.json:4: scans\[1\]\.prior: 'prior' must be three finite numbers"),
+    ('{"scans": [\n{"prior": [1, 2, 0], "detections": [[1, 02]]}]}', r"s\.json:2: <file>: JSON syntax error"),
+])
+def test_values_the_bulk_reader_parses_but_refuses_are_located(tmp_path, text, where):
+    p = tmp_path / "s.json"
+    p.write_text(text)
+    with pytest.raises(InputError) as exc:
+        load_scans(p)
+    assert re.search(where, str(exc.value)), str(exc.value)
+
+
 # ----------------------------------------------------------------------------- real recordings
 
 
