@@ -198,11 +198,33 @@ class Scan(NamedTuple):
     visible: int
 
 
+#: a cell's sub-cells are this many times smaller (each way)
+_SUB = 4
+#: a sub-cell is sorted out on this scan from inside it (most are passed once; dwelt-in ones pay)
+_REFINE_AT = 3
+
+
+class _Sub:
+    """A sub-cell of a :class:`_Cell`: its uncertain pairs sorted out for the smaller square."""
+
+    __slots__ = ("hidden", "pairs", "pair_c", "pair_planes")
+
+    def __init__(self, hidden: list[int], pairs: list[tuple[int, tuple[tuple[float, float, float, float], ...]]],
+                 pair_c: NDArray[np.int64], pair_planes: NDArray[np.float64]) -> None:
+        #: candidates hidden from the whole sub-cell
+        self.hidden = hidden
+        #: the pairs that still need a per-ray test (as in :class:`_Cell`)
+        self.pairs = pairs
+        self.pair_c = pair_c
+        self.pair_planes = pair_planes
+
+
 class _Cell:
-    __slots__ = ("cand", "xy", "xs", "ys", "pair_c", "pair_planes", "near", "pairs")
+    __slots__ = ("cand", "xy", "xs", "ys", "pair_c", "pair_planes", "pair_k", "near", "pairs", "subs")
 
     def __init__(self, cand: NDArray[np.int64], xy: NDArray[np.float64], pair_c: NDArray[np.int64],
-                 pair_planes: NDArray[np.float64], near: bool = True) -> None:
+                 pair_planes: NDArray[np.float64], near: bool = True,
+                 pair_k: NDArray[np.int64] | None = None) -> None:
         self.cand = cand
         self.xy = xy
         # 1-D coordinate arrays: boolean selection on them is ten times faster than on (n, 2)
@@ -210,6 +232,10 @@ class _Cell:
         self.ys = np.ascontiguousarray(xy[:, 1])
         self.pair_c = pair_c
         self.pair_planes = pair_planes
+        #: the obstacle piece of each uncertain pair (for sorting them out per sub-cell)
+        self.pair_k = pair_k if pair_k is not None else np.zeros(len(pair_c), dtype=np.int64)
+        #: sub-cell (global sub-cell index) -> :class:`_Sub`, or the scans seen there before it is built
+        self.subs: dict[tuple[int, int], _Sub | int] = {}
         #: some reflector may be closer than the minimum range from somewhere in the cell
         self.near = near
         #: per uncertain pair, as plain floats for the scalar test: (candidate, ((nx, ny, c, n.q), ...))
@@ -258,6 +284,7 @@ class Lidar:
         self.interference = tuple(z for z in interference if z.rate > 0)
         self.outages = tuple(outages)
         self.cell = float(cell)
+        self.sub = self.cell / _SUB
         self.planes = convex_pieces(list(obstacles))
         lo = np.full((len(self.planes), 2), np.inf)
         hi = np.full((len(self.planes), 2), -np.inf)
@@ -286,7 +313,7 @@ class Lidar:
                           dtype=np.int64)
         cand.sort()
         pts = self.xy[cand]
-        pair_c, pair_planes = empty_i, np.zeros((0, 4, 3))
+        pair_c, pair_planes, pair_k = empty_i, np.zeros((0, 4, 3)), empty_i
         if len(cand) and len(self.planes):
             # pieces whose box meets the box around the cell and the reflector: the only ones
             # that can cut a ray from inside the cell to that reflector
@@ -303,33 +330,7 @@ class Lidar:
                      & (lo_n[None, :, 1] < by1) & (hi_n[None, :, 1] > by0))
             pc, pk = np.nonzero(touch)
             pk = near_k[pk]
-            corners = np.array([(x0, y0), (x0 + c, y0), (x0 + c, y0 + c), (x0, y0 + c)])
-            qx, qy = pts[pc, 0], pts[pc, 1]
-            n = len(pc)
-            from_corner = np.zeros((4, n), dtype=bool)
-            rect = self.piece_is_rect[pk]
-            if rect.any():  # rectangles (the usual shelves, walls, columns): the cheaper slab test
-                ri = np.flatnonzero(rect)
-                lo, hi = self.piece_lo[pk[ri]], self.piece_hi[pk[ri]]
-                for k, (ax, ay) in enumerate(corners):
-                    from_corner[k, ri] = rects_blocked(ax, ay, qx[ri], qy[ri], lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1])
-            if not rect.all():
-                gi = np.flatnonzero(~rect)
-                planes = self.planes[pk[gi]]
-                m = len(gi)
-                for k, (ax, ay) in enumerate(corners):
-                    from_corner[k, gi] = segments_blocked(np.full(m, ax), np.full(m, ay), qx[gi], qy[gi], planes)
-            # hidden from all four corners by one convex piece -> hidden from the whole cell
-            hidden_all = from_corner.all(axis=0)
-            # a piece that cuts no corner ray, does not overlap the cell and has no vertex inside
-            # the hull of the cell and the reflector cannot cut any ray: the pair is clear
-            clear = ~from_corner.any(axis=0)
-            if clear.any():
-                ci = np.flatnonzero(clear)
-                lo, hi = self.piece_lo[pk[ci]], self.piece_hi[pk[ci]]
-                overlaps = (lo[:, 0] < x0 + c) & (hi[:, 0] > x0) & (lo[:, 1] < y0 + c) & (hi[:, 1] > y0)
-                inside = _vertices_in_fan(self.piece_vertices[pk[ci]], qx[ci], qy[ci], corners)
-                clear[ci[overlaps | inside]] = False
+            hidden_all, clear = self._classify(x0, y0, c, pts[pc, 0], pts[pc, 1], pk)
             hidden = np.zeros(len(cand), dtype=bool)
             hidden[pc[hidden_all]] = True
             keep = ~hidden
@@ -337,11 +338,57 @@ class Lidar:
             sel = keep[pc] & ~clear
             pair_c = new_pos[pc[sel]]
             pair_planes = np.ascontiguousarray(self.planes[pk[sel]])
+            pair_k = pk[sel]
             cand = cand[keep]
             pts = pts[keep]
         dc = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) if len(pts) else np.zeros(0)
         near = bool((dc <= self.min_range + c * math.sqrt(0.5) + 1e-9).any())
-        return _Cell(cand, np.ascontiguousarray(pts), pair_c, pair_planes, near)
+        return _Cell(cand, np.ascontiguousarray(pts), pair_c, pair_planes, near, pair_k)
+
+    def _classify(self, x0: float, y0: float, c: float, qx: NDArray[np.float64], qy: NDArray[np.float64],
+                  pk: NDArray[np.int64]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+        """For pairs (reflector at ``(qx, qy)``, convex piece ``pk``) and the square cell at
+        ``(x0, y0)`` of side ``c``: whether the piece hides the reflector from the whole cell, and
+        whether it cannot hide it from anywhere in the cell (the rest needs a per-ray test)."""
+        corners = np.array([(x0, y0), (x0 + c, y0), (x0 + c, y0 + c), (x0, y0 + c)])
+        n = len(pk)
+        from_corner = np.zeros((4, n), dtype=bool)
+        rect = self.piece_is_rect[pk]
+        if rect.any():  # rectangles (the usual shelves, walls, columns): the cheaper slab test
+            ri = np.flatnonzero(rect)
+            lo, hi = self.piece_lo[pk[ri]], self.piece_hi[pk[ri]]
+            for k, (ax, ay) in enumerate(corners):
+                from_corner[k, ri] = rects_blocked(ax, ay, qx[ri], qy[ri], lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1])
+        if not rect.all():
+            gi = np.flatnonzero(~rect)
+            planes = self.planes[pk[gi]]
+            m = len(gi)
+            for k, (ax, ay) in enumerate(corners):
+                from_corner[k, gi] = segments_blocked(np.full(m, ax), np.full(m, ay), qx[gi], qy[gi], planes)
+        # hidden from all four corners by one convex piece -> hidden from the whole cell
+        hidden_all = from_corner.all(axis=0)
+        # a piece that cuts no corner ray, does not overlap the cell and has no vertex inside
+        # the hull of the cell and the reflector cannot cut any ray: the pair is clear
+        clear = ~from_corner.any(axis=0)
+        if clear.any():
+            ci = np.flatnonzero(clear)
+            lo, hi = self.piece_lo[pk[ci]], self.piece_hi[pk[ci]]
+            overlaps = (lo[:, 0] < x0 + c) & (hi[:, 0] > x0) & (lo[:, 1] < y0 + c) & (hi[:, 1] > y0)
+            inside = _vertices_in_fan(self.piece_vertices[pk[ci]], qx[ci], qy[ci], corners)
+            clear[ci[overlaps | inside]] = False
+        return hidden_all, clear
+
+    def _refine(self, cell: _Cell, si: int, sj: int) -> _Sub:
+        """The uncertain pairs of ``cell`` sorted out for its sub-cell ``(si, sj)`` (side :attr:`sub`):
+        reflectors hidden from the whole sub-cell, and the pairs that still need a per-ray test."""
+        s = self.sub
+        q = cell.xy[cell.pair_c]
+        hidden_all, clear = self._classify(si * s, sj * s, s, q[:, 0], q[:, 1], cell.pair_k)
+        hidden = np.unique(cell.pair_c[hidden_all])
+        # a pair whose reflector another piece hides already needs no test
+        rest = np.flatnonzero(~hidden_all & ~clear & ~np.isin(cell.pair_c, hidden))
+        return _Sub(hidden.tolist(), [cell.pairs[i] for i in rest.tolist()], cell.pair_c[rest],
+                    np.ascontiguousarray(cell.pair_planes[rest]))
 
     def _lookup(self, x: float, y: float) -> _Cell:
         key = (math.floor(x / self.cell), math.floor(y / self.cell))
@@ -369,21 +416,45 @@ class Lidar:
         return dx, dy, ok
 
     def _line_of_sight(self, cell: _Cell, x: float, y: float, ok: NDArray[np.bool_]) -> None:
-        pairs = cell.pairs
-        if not pairs:
+        """Clear ``ok`` for the candidates of ``cell`` that an obstacle hides from ``(x, y)``.
+
+        Where the lidar has been a few times, the cell's uncertain pairs are first sorted out for
+        the smaller sub-cell around ``(x, y)`` (cached), which leaves few rays, or none, to test.
+        """
+        if not cell.pairs:
             return
+        s = self.sub
+        key = (math.floor(x / s), math.floor(y / s))
+        sub = cell.subs.get(key)
+        if type(sub) is not _Sub:
+            seen = (sub or 0) + 1
+            if seen < _REFINE_AT:
+                cell.subs[key] = seen
+                self._rays(cell.pairs, cell.pair_c, cell.pair_planes, cell.xy, x, y, ok)
+                return
+            sub = cell.subs[key] = self._refine(cell, *key)
+        if sub.hidden:
+            ok[sub.hidden] = False
+        if sub.pairs:
+            self._rays(sub.pairs, sub.pair_c, sub.pair_planes, cell.xy, x, y, ok)
+
+    @staticmethod
+    def _rays(pairs: list[tuple[int, tuple[tuple[float, float, float, float], ...]]], pair_c: NDArray[np.int64],
+              pair_planes: NDArray[np.float64], xy: NDArray[np.float64], x: float, y: float,
+              ok: NDArray[np.bool_]) -> None:
+        """The per-ray test of the uncertain ``pairs`` (candidate, its piece) from ``(x, y)``."""
         if len(pairs) > 24:  # many: one vectorised pass
-            pc = cell.pair_c
+            pc = pair_c
             live = ok[pc]
             if live.any():
                 pc = pc[live]
                 n = len(pc)
-                q = cell.xy[pc]
-                blocked = segments_blocked(np.full(n, x), np.full(n, y), q[:, 0], q[:, 1], cell.pair_planes[live])
+                q = xy[pc]
+                blocked = segments_blocked(np.full(n, x), np.full(n, y), q[:, 0], q[:, 1], pair_planes[live])
                 ok[pc[blocked]] = False
             return
         # few: Cyrus-Beck on plain floats, the ray from the lidar (t = 0) to the reflector (t = 1)
-        live = ok[cell.pair_c].tolist()
+        live = ok[pair_c].tolist()
         hidden: list[int] = []
         for (ci, planes), alive in zip(pairs, live):
             if not alive:
