@@ -163,6 +163,31 @@ def test_locate_json_bytes_are_the_per_scan_reference(tmp_path, paper):
         assert json.dumps(got[k]) == json.dumps(one), k
 
 
+@pytest.mark.parametrize("named", [True, False])
+def test_fixes_json_escapes_ids_as_json_dumps(paper, named):
+    """Ids with quotes, backslashes, control and non-ASCII characters, or no ids at all: the
+    bulk texts are json.dumps of fix_json, fix by fix."""
+    from reflectorcli.cli.locate import fix_json, fixes_json
+    from reflectorcli.localize import Localizer, pad_scans
+
+    topo, lay = paper
+    ids = [f'r"{k}\\\tü{k}' if k % 3 else f"R{k}" for k in range(len(lay))] if named else None
+    loc = Localizer(lay.xy, range_std_m=0.01, bearing_std_rad=math.radians(0.1), max_range_m=8.0, ids=ids)
+    poses = [(5.3, 0.1, 0.2), (12.0, 3.0, math.pi / 2), (20.0, 6.0, -1.0), (5.0, 0.0, 0.0)]
+    scans = []
+    for k, pose in enumerate(poses):
+        d = np.array(scan_of(lay, pose)) if k < 3 else np.zeros((1, 2)) + [3.0, 40.0]
+        scans.append((d[:, 0], np.radians(d[:, 1])))
+    r, b = pad_scans(scans)
+    fb = loc.locate_batch(np.array(poses) + [0.03, -0.02, 0.01], r, b)
+    assert fb.ok.tolist() == [True, True, True, False]
+    assert fixes_json(fb, loc.ids_of) == [json.dumps(fix_json(fb.fix(i), loc.ids_of), ensure_ascii=False)
+                                         for i in range(len(fb))]
+    empty = type(fb)(*(getattr(fb, f)[:0] for f in ("ok", "pose", "cov", "std_m", "assoc", "n_det", "rejected",
+                                                    "code", "chi2", "dof")))
+    assert fixes_json(empty, loc.ids_of) == []
+
+
 def test_locate_noise_options(tmp_path, paper):
     _, lay = paper
     p = write_scans(tmp_path, [{"prior": [5.3, 0.1, 0], "detections": scan_of(lay, (5.3, 0.1, 0.0))}])

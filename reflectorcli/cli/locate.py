@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import time
 from dataclasses import replace
@@ -72,8 +73,22 @@ def fix_json(fix: Any, ids_of: Any) -> dict[str, Any]:
     }
 
 
-def _num(v: float | None) -> str:
-    return "null" if v is None else repr(v)
+#: What json.dumps(ensure_ascii=False) escapes in a string; ids without any are quoted as they are.
+_JSON_ESCAPE = re.compile(r'[\x00-\x1f\\"]')
+
+
+def _json_str(s: str) -> str:
+    return f'"{s}"' if _JSON_ESCAPE.search(s) is None else json.dumps(s, ensure_ascii=False)
+
+
+def _r6_text(v: float) -> str:
+    """``json.dumps(_r6(v))``."""
+    return repr(round(v, 6)) if math.isfinite(v) else "null"
+
+
+def _g6_text(v: float) -> str:
+    """``json.dumps(_g6(v))``."""
+    return repr(float(f"{v:.6g}")) if math.isfinite(v) else "null"
 
 
 def fixes_json(fb: Any, ids_of: Any) -> list[str]:
@@ -81,8 +96,8 @@ def fixes_json(fb: Any, ids_of: Any) -> list[str]:
     ``json.dumps(fix_json(fb.fix(i), ids_of))``, built from the batch's arrays.
 
     Making a :class:`~reflectorcli.localize.Fix` and a dict per scan and letting ``json.dumps``
-    walk them cost as much as the fixes themselves; here the ids are encoded once per reflector
-    used and each scan is one format of plain floats.
+    walk them cost as much as the fixes themselves; here each reflector used is encoded once and
+    each scan is one format of columns already turned to text.
     """
     import numpy as np
 
@@ -95,34 +110,28 @@ def fixes_json(fb: Any, ids_of: Any) -> list[str]:
     mask = (assoc >= 0) & (np.arange(assoc.shape[1])[None, :] < fb.n_det[:, None])
     flat = assoc[mask]  # row-major: each scan's reflectors in detection order, as Fix.used
     ends = np.cumsum(mask.sum(1)).tolist()
-    uniq, inv = np.unique(flat, return_inverse=True)
-    enc = np.array([json.dumps(s, ensure_ascii=False) for s in ids_of(uniq)] or [""], dtype=object)
-    used = enc[inv.ravel()].tolist() if len(flat) else []
+    if len(flat):
+        seen = np.zeros(int(flat.max()) + 1, bool)
+        seen[flat] = True
+        uniq = np.flatnonzero(seen)
+        enc = np.array([_json_str(s) for s in ids_of(uniq)], dtype=object)
+        used = enc[(np.cumsum(seen) - 1)[flat]].tolist()
+    else:
+        used = []
+    starts = [0, *ends[:-1]]
+    ids = [", ".join(used[s:e]) for s, e in zip(starts, ends)]
     reasons = [json.dumps(r, ensure_ascii=False) for r in REASONS]
-    ok = fb.ok.tolist()
-    pose = fb.pose.tolist()
-    std = fb.std_m.tolist()
-    chi2 = fb.chi2.tolist()
-    rej = fb.rejected.tolist()
-    code = fb.code.tolist()
-    dof = fb.dof.tolist()
-    degrees, isfinite = math.degrees, math.isfinite
-    parts = []
-    start = 0
-    for i in range(S):
-        end = ends[i]
-        ids = ", ".join(used[start:end])
-        start = end
-        c2 = chi2[i]
-        tail = (f'"used": [{ids}], "rejected": {int(rej[i])}, "reason": {reasons[code[i]]}, '
-                f'"chi2": {_num(_g6(c2)) if isfinite(c2) else "null"}, "dof": {int(dof[i])}}}')
-        if ok[i]:
-            x, y, h = pose[i]
-            parts.append(f'{{"ok": true, "x": {_num(_r6(x))}, "y": {_num(_r6(y))}, '
-                         f'"heading_deg": {_num(_r6(degrees(h)))}, "std_m": {_num(_g6(std[i]))}, ' + tail)
-        else:
-            parts.append('{"ok": false, "x": null, "y": null, "heading_deg": null, "std_m": null, ' + tail)
-    return parts
+    x = [_r6_text(v) for v in fb.pose[:, 0].tolist()]
+    y = [_r6_text(v) for v in fb.pose[:, 1].tolist()]
+    h = [_r6_text(math.degrees(v)) for v in fb.pose[:, 2].tolist()]
+    std = [_g6_text(v) for v in fb.std_m.tolist()]
+    chi2 = [_g6_text(v) for v in fb.chi2.tolist()]
+    head_fail = '{"ok": false, "x": null, "y": null, "heading_deg": null, "std_m": null, '
+    return [(f'{{"ok": true, "x": {x[i]}, "y": {y[i]}, "heading_deg": {h[i]}, "std_m": {std[i]}, ' if ok
+             else head_fail)
+            + f'"used": [{ids[i]}], "rejected": {rej}, "reason": {reasons[code]}, "chi2": {chi2[i]}, "dof": {dof}}}'
+            for i, (ok, rej, code, dof) in enumerate(zip(fb.ok.tolist(), fb.rejected.tolist(), fb.code.tolist(),
+                                                          fb.dof.tolist()))]
 
 
 @app.command("locate")
