@@ -200,8 +200,9 @@ def _table(chars: bytes) -> NDArray[np.bool_]:
 
 _STRUCT = _table(b"{}[],:")
 _NUMC = _table(b"0123456789+-.eE")
-_OTHER = ~(_table(b" \t\n\r") | _STRUCT | _NUMC)
-_KIND = np.where(_STRUCT, np.arange(256), 0).astype(np.uint8)
+#: Byte classes in one lookup: 0 white space, 1 number character, a structural character itself,
+#: 255 anything else.
+_CLASS = np.where(_STRUCT, np.arange(256), np.where(_NUMC, 1, np.where(_table(b" \t\n\r"), 0, 255))).astype(np.uint8)
 #: Keys and their one-letter tokens.
 _KEYS = ((b"scans", ord("s")), (b"prior", ord("p")), (b"detections", ord("d")))
 # the token stream: structural characters as themselves, "n" a number, "s"/"p"/"d" a key, and
@@ -211,9 +212,9 @@ _DOC_TOK = re.compile(rb"\{s:\[(?:" + _SCAN_TOK + rb"(?:," + _SCAN_TOK + rb")*)?
 _POW10 = 10.0 ** np.arange(23)
 
 
-def _number_automaton() -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+def _number_automaton() -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
     """Tables of a JSON-number automaton indexed by ``256 * state + byte``: the next state
-    (times 256), the mantissa's multiplier and added digit, and whether a fraction digit was read.
+    (times 256), and the mantissa's multiplier and added digit.
 
     States: 0 start, 1 '-', 2 leading 0, 3 integer digits, 4 '.', 5 fraction digits, 6 'e',
     7 exponent sign, 8 exponent digits, 9 error; ``10 + s`` is ``s`` after the number ended
@@ -241,10 +242,10 @@ def _number_automaton() -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray
     mant = np.isin(t, (2, 3, 5)) & _table(b"0123456789")[None, :]
     mul = np.where(mant, 10.0, 1.0)
     dig = np.where(mant, np.arange(256.0)[None, :] - 48.0, 0.0)
-    return (t * 256).ravel(), mul.ravel(), dig.ravel(), (t == 5).astype(np.int64).ravel()
+    return (t * 256).ravel(), mul.ravel(), dig.ravel()
 
 
-_NUM_NEXT, _NUM_MUL, _NUM_DIG, _NUM_FRAC = _number_automaton()
+_NUM_NEXT, _NUM_MUL, _NUM_DIG = _number_automaton()
 _NUM_RE = re.compile(rb"-?(?:0|[1-9][0-9]*)(\.[0-9]+)?([eE][-+]?[0-9]+)?")
 #: Longest number the automaton steps through; longer ones (rare) are checked one by one.
 _NUM_WIDTH = 24
@@ -269,16 +270,22 @@ def _parse_numbers(data: bytes, b: NDArray[np.uint8], ns: NDArray[np.int64],
     bp = np.concatenate([b, np.full(W, 32, np.uint8)])
     s = np.zeros(len(st), np.int64)
     m = np.zeros(len(st))
-    nfrac = np.zeros(len(st), np.int64)
     for j in range(W):  # one step of every number per column: W ~ 10 steps, not 10^6
         k = s + bp.take(st + j)
         s = _NUM_NEXT.take(k)
         m *= _NUM_MUL.take(k)
         m += _NUM_DIG.take(k)
-        nfrac += _NUM_FRAC.take(k)
     s >>= 8
     if not np.isin(s, (12, 13, 15, 18)).all():
         return None
+    # fraction digits: from the number's '.' (at most one, the automaton saw to it) to its end;
+    # with an exponent the count is wrong, but those numbers go through float() below
+    nfrac = np.zeros(len(ns), np.int64)
+    dots = np.flatnonzero(b == 46)  # each inside a number: outside them a '.' is no JSON
+    if len(dots):
+        at = np.searchsorted(ns, dots, side="right") - 1
+        nfrac[at] = ne[at] - dots - 1
+    nfrac = nfrac[short]
     # m / 10**k with m < 2**53 and k <= 22 divides two exact doubles: correctly rounded, as
     # float() is; anything else (exponents, 16+ digits) goes through float() one by one
     val = m / _POW10[np.minimum(nfrac, 22)]
@@ -316,17 +323,17 @@ def _bulk_scans(data: bytes) -> tuple[NDArray[np.float64], NDArray[np.float64], 
     b = a.copy()
     w = ln + 2
     b[np.repeat(qo - np.cumsum(w) + w, w) + np.arange(int(w.sum()))] = 32  # keys blanked: 'e' is numeric
-    if _OTHER.take(b).any():  # true, null, NaN, non-ASCII, ...
+    kind = _CLASS.take(b)
+    if (kind == 255).any():  # true, null, NaN, non-ASCII, ...
         return None
-    num = _NUMC.take(b)
+    num = kind == 1
     if num[0] or num[-1]:
         return None
     edge = np.flatnonzero(num[1:] != num[:-1]) + 1
     ns, ne = edge[0::2], edge[1::2]
-    kind = _KIND.take(b)
-    kind[ns] = 110  # "n"
+    kind[ns] = 110  # "n"; the number's other bytes stay 1 and drop out below
     kind[qo] = code
-    tok = kind[kind != 0].tobytes().replace(b"[n,n]", b"D")
+    tok = kind[kind > 1].tobytes().replace(b"[n,n]", b"D")
     if not _DOC_TOK.fullmatch(tok):
         return None
     vals = _parse_numbers(data, b, ns, ne)
