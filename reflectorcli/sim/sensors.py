@@ -60,6 +60,15 @@ class Pool:
         self._i += n
         return out
 
+    def one(self) -> float:
+        """The next number as a Python float (what ``float(take(1)[0])`` gives, cheaper)."""
+        i = self._i
+        if i >= len(self._buf):
+            self._buf = self._draw(self._block)  # nothing left over: a fresh block, as take would
+            i = 0
+        self._i = i + 1
+        return float(self._buf[i])
+
     def floats(self, n: int) -> list[float]:
         """The next ``n`` numbers as Python floats (fast to index in scalar loops)."""
         return self.take(n).tolist()  # type: ignore[no-any-return]
@@ -200,8 +209,9 @@ class Scan(NamedTuple):
 
 #: a cell's sub-cells are this many times smaller (each way)
 _SUB = 4
-#: a sub-cell is sorted out on this scan from inside it (most are passed once; dwelt-in ones pay)
-_REFINE_AT = 3
+#: a sub-cell is sorted out on this scan from inside it: one run passes most sub-cells in a scan or
+#: two (sorting them out would cost more than it saves), repeated runs (batch, tune) and stops pay
+_REFINE_AT = 6
 
 
 class _Sub:
@@ -546,6 +556,7 @@ class Lidar:
     def _false_returns(self, x: float, y: float, uniform: Pool) -> list[tuple[float, float]]:
         """Offsets from the lidar of this scan's false returns (few: plain floats)."""
         out: list[tuple[float, float]] = []
+        min2, max2 = self.min2, self.max2
         for z in self.interference:
             if z.distance(x, y) > self.max_range:
                 continue
@@ -556,16 +567,18 @@ class Lidar:
                     dx = z.x0 + (z.x1 - z.x0) * u[2 * i] - x
                     dy = z.y0 + (z.y1 - z.y0) * u[2 * i + 1] - y
                     r2 = dx * dx + dy * dy
-                    if self.min2 <= r2 <= self.max2:
+                    if min2 <= r2 <= max2:
                         out.append((dx, dy))
         return out
 
 
 def _poisson(lam: float, uniform: Pool) -> int:
     """A Poisson count by inversion from one uniform number (small rates, as per scan)."""
-    u = float(uniform.take(1)[0])
-    k = 0
+    u = uniform.one()
     p = math.exp(-lam)
+    if u <= p:  # the usual case at per-scan rates: none
+        return 0
+    k = 0
     cdf = p
     while u > cdf and k < 1000:
         k += 1
