@@ -15,7 +15,9 @@ Three figures (the issue's "done when"):
    hand-measured distance in the file name.
 3. **Speed**: scans per second of ``Localizer.locate_batch`` (the vectorised path ``locate``
    uses), of one-scan ``Localizer.locate`` calls, and of the whole ``reflectorcli locate``
-   command on a large SCANS.json (startup and JSON included).
+   command on a large SCANS.json (startup and JSON included; subprocess, median of the repeats),
+   with its fixed cost (the command on one scan: start-up, imports, layout and map) and the
+   per-scan work measured in process phase by phase (read SCANS.json, fix, write the JSON).
 
 Run: .venv/bin/python benchmarks/bench_localize.py [--poses 400] [--draws 30] [--repeats 3]
 """
@@ -277,7 +279,7 @@ def main() -> None:
         one_path.write_text(json.dumps({"scans": doc["scans"][:1]}))
         exe1 = [a if a != str(scans_path) else str(one_path) for a in exe]
         cpu1 = []
-        for _ in range(args.repeats):
+        for _ in range(max(args.repeats, 5)):  # cheap, and the figure everything is relative to
             c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             subprocess.run(exe1, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
             c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -286,8 +288,37 @@ def main() -> None:
         print(f"reflectorcli locate --json: {len(scans) / cc:,.0f} scans/s per CPU second end to end "
               f"({cc:.2f} s CPU, {tc:.2f} s wall for {nfix:,} scans incl. startup, layout and JSON; "
               f"exit {proc.returncode})")
-        print(f"  of which start-up + layout {c_one:.2f} s CPU; beyond it {(len(scans) - 1) / max(cc - c_one, 1e-9):,.0f} "
-              "scans/s per CPU second (JSON in, fixes, JSON out)")
+        beyond = (f"{(len(scans) - 1) / (cc - c_one):,.0f} scans/s per CPU second" if cc - c_one > 0.1 * cc
+                  else "within the noise of the two figures")
+        print(f"  of which start-up + layout {c_one:.2f} s CPU (the command on one scan); beyond it {beyond} "
+              "(JSON in, fixes, JSON out)")
+        # the same per-scan work in this process, phase by phase: the subtraction above is noisy
+        # on a shared machine (two ~1 s figures), this one is measured directly
+        from reflectorcli.cli.locate import CHUNK, fixes_json, load_reflector_source
+        from reflectorcli.scanlog import load_scans
+
+        lay2, lidar2, _ = load_reflector_source(lay_path)
+        loc2 = Localizer.from_layout(lay2, lidar2)
+        phases: dict[str, list[float]] = {"read": [], "fix": [], "write": []}
+        for _ in range(args.repeats):
+            c0 = time.process_time()
+            ss = load_scans(scans_path)
+            c1 = time.process_time()
+            fbs = []
+            for s in range(0, len(ss), CHUNK):
+                e = min(s + CHUNK, len(ss))
+                w = max(int(ss.counts[s:e].max()), 1)
+                fbs.append(loc2.locate_batch(ss.priors[s:e], ss.ranges[s:e, :w], ss.bearings[s:e, :w]))
+            c2 = time.process_time()
+            text = '{"fixes": [' + ", ".join(t for fb in fbs for t in fixes_json(fb, loc2.ids_of)) + "]}\n"
+            c3 = time.process_time()
+            for k, v in zip(phases, (c1 - c0, c2 - c1, c3 - c2)):
+                phases[k].append(v)
+        assert proc.stdout.decode() == text, "in-process output differs from the command's"
+        med = {k: statistics.median(v) for k, v in phases.items()}
+        tot = sum(med.values())
+        print(f"  per-scan work in process (read SCANS.json, fix, write JSON): {len(scans) / tot:,.0f} scans/s "
+              f"per CPU second ({tot:.2f} s: read {med['read']:.2f}, fix {med['fix']:.2f}, write {med['write']:.2f})")
 
 
 if __name__ == "__main__":
