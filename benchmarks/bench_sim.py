@@ -1,9 +1,13 @@
 """Real-time factor of the mission simulator on every example mission (median of 3 runs).
 
 Prints, per mission and scheme: simulated seconds, wall seconds, the real-time factor
-(simulated / wall), steps and scans, and the cost per step and per scan of the parts (lidar
-model, fix) measured separately on the run's own poses. The first run of a mission also builds
-the lidar's visibility cells; it is reported apart ("cold").
+(simulated / wall), steps and scans, and the cost of the parts measured separately: the
+calibration at the start node (a fixed cost per run: five full fixes), the lidar model and the
+fix per scan (on the run's own poses), and what is left per step (the inlined step loop, the
+per-scan decisions and control, scoring). The first run of a mission also builds the lidar's
+visibility cells; it is reported apart ("cold"). Sub-cells of the visibility cache are sorted out
+once the lidar has scanned in them a few times, so the first repeats of a mission can be a little
+slower than the later ones (the median hides that).
 
     .venv/bin/python benchmarks/bench_sim.py [--repeats 3] [MISSION ...]
 """
@@ -24,7 +28,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from reflectorcli.sim import load_mission, simulate  # noqa: E402
-from reflectorcli.sim.estimator import TrackingLocalizer  # noqa: E402
+from reflectorcli.sim.estimator import TrackingLocalizer, calibrate, make_corner_localizer  # noqa: E402
 from reflectorcli.sim.runner import sim_parts  # noqa: E402
 from reflectorcli.sim.sensors import Pool  # noqa: E402
 
@@ -50,6 +54,32 @@ def parts_cost(mission, result) -> tuple[float, float]:
     return t_scan * 1e6, t_fix * 1e6
 
 
+def calibration_cost(mission, repeats: int = 5) -> float:
+    """Milliseconds of the start-node calibration (the runner's call, on the same scans)."""
+    parts = sim_parts(mission)
+    lid = mission.topo.lidar
+    start = mission.topo.node(mission.spec.start.node)
+    first = next((s for leg in mission.legs for s in leg.straights), None)
+    h0 = math.radians(mission.spec.start.heading_deg) if mission.spec.start.heading_deg is not None else (
+        first.heading if first is not None else 0.0)
+    noise, uni = Pool(np.random.default_rng(0)), Pool(np.random.default_rng(1), "uniform")
+    mx = lid.mount_x
+    corners = mission.start_corners
+    own = make_corner_localizer(parts.localizer, corners) if len(corners) >= 2 else None
+
+    def take_scan():
+        sc = parts.lidar.scan(start.x + mx * math.cos(h0), start.y + mx * math.sin(h0), h0, noise, uni)
+        return sc.ranges, sc.bearings
+
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        calibrate(parts.localizer, (start.x, start.y, h0), mx, take_scan, mission.spec.localization.calibration_scans,
+                  corners=corners, corner_localizer=own)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e3
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("missions", nargs="*", type=Path)
@@ -57,7 +87,7 @@ def main() -> int:
     args = ap.parse_args()
     files = args.missions or sorted((ROOT / "missions").glob("*.yaml"))
     print(f"{'mission':<22} {'scheme':<6} {'sim s':>7} {'cold s':>7} {'wall s':>7} {'x real time':>11} {'x (cpu)':>8} "
-          f"{'steps':>6} {'scans':>6} {'us/step':>8} {'lidar us/scan':>13} {'fix us/scan':>11}")
+          f"{'steps':>6} {'scans':>6} {'calib ms':>8} {'us/step':>8} {'lidar us/scan':>13} {'fix us/scan':>11}")
     worst = math.inf
     for f in files:
         mission = load_mission(f)
@@ -77,10 +107,11 @@ def main() -> int:
             worst = min(worst, rtf)
             traced = simulate(mission, scheme=scheme, record_trace=True)
             us_scan, us_fix = parts_cost(mission, traced)
-            per_step = (wall - res.scans * (us_scan + us_fix) * 1e-6) / max(res.steps, 1) * 1e6
+            ms_cal = calibration_cost(mission)
+            per_step = (wall - ms_cal * 1e-3 - res.scans * (us_scan + us_fix) * 1e-6) / max(res.steps, 1) * 1e6
             print(f"{mission.name:<22} {scheme:<6} {res.sim_time_s:7.1f} {cold:7.3f} {wall:7.3f} {rtf:11.0f} "
                   f"{res.sim_time_s / cpu:8.0f} "
-                  f"{res.steps:6d} {res.scans:6d} {per_step:8.1f} {us_scan:13.1f} {us_fix:11.1f}"
+                  f"{res.steps:6d} {res.scans:6d} {ms_cal:8.2f} {per_step:8.1f} {us_scan:13.1f} {us_fix:11.1f}"
                   f"   {'ok' if res.ok else 'FAILED'}")
     print(f"\nslowest: {worst:.0f}x real time (target >= 1000x at dt 0.02 s with a 10-15 Hz lidar); "
           f"machine load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")

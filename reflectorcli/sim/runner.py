@@ -201,6 +201,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     events = ""
 
     cos, sin, sqrt, copysign, PI = math.cos, math.sin, math.sqrt, math.copysign, math.pi  # locals: faster
+    TWO_PI, STOP_TOL, CREEP = _TWO_PI, _STOP_TOL, _CREEP
     off_append, head_append, straight_append = s_off.append, s_head.append, s_straight.append
     slow_now = handler.slow
     for li, leg in enumerate(mission.legs):
@@ -211,7 +212,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
         for straight in leg.straights:
             hs = straight.heading
             cx, cy = cos(hs), sin(hs)
-            cx, cy = round(cx), round(cy)  # roads are axis-parallel
+            cx, cy = float(round(cx)), float(round(cy))  # roads are axis-parallel; floats: cheaper products, same values
             ax, ay = straight.a
             length = straight.length
             half_w = 0.5 * straight.width
@@ -219,7 +220,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
             # --- turn on the spot to the straight's direction, then drive it
             for phase in (0, 1):
                 if phase == 0:
-                    err0 = (hs - he + PI) % _TWO_PI - PI
+                    err0 = (hs - he + PI) % TWO_PI - PI
                     if abs(err0) < math.radians(0.2):
                         continue
                     if abs(err0) > math.radians(45.0):  # a corner, not a re-alignment after a stop
@@ -228,7 +229,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                 limit.reset()
                 pid.reset()
                 e0 = -(xe - ax) * cy + (ye - ay) * cx
-                kf.reset(e0, (he - hs + PI) % _TWO_PI - PI, 0.02**2, math.radians(1.0) ** 2)
+                kf.reset(e0, (he - hs + PI) % TWO_PI - PI, 0.02**2, math.radians(1.0) ** 2)
                 kf_e_last, kf_h_last = e0, he
                 while True:
                     if t >= t_max:
@@ -236,7 +237,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         break
                     # ---- the software's commands, from its estimate
                     if phase == 0:
-                        err = (hs - he + PI) % _TWO_PI - PI
+                        err = (hs - he + PI) % TWO_PI - PI
                         if abs(err) < 0.0035 and abs(w) < 0.01:
                             break
                         wc = sqrt(2.0 * a_turn * abs(err))
@@ -246,7 +247,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         vc = 0.0
                     else:
                         rem = length - ((xe - ax) * cx + (ye - ay) * cy)
-                        if rem <= _STOP_TOL:
+                        if rem <= STOP_TOL:
                             vc = 0.0
                             if v <= 1e-9:
                                 break
@@ -254,10 +255,10 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             vc = v_slow if slow_now else v_cruise
                             vb = sqrt(2.0 * a_brake * rem)
                             if vb < vc:
-                                vc = vb if vb > _CREEP else _CREEP
+                                vc = vb if vb > CREEP else CREEP
                         err = hs + delta - he
                         if err > PI or err < -PI:
-                            err = (err + PI) % _TWO_PI - PI
+                            err = (err + PI) % TWO_PI - PI
                         wc = k_head * err
                     # ---- the vehicle moves (truth): vehicle.update, inlined for speed (same arithmetic)
                     if vc > v_lim:
@@ -313,7 +314,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     he += gyro * dt
                     dc = comp - he
                     if dc > PI or dc < -PI:
-                        dc = (dc + PI) % _TWO_PI - PI
+                        dc = (dc + PI) % TWO_PI - PI
                     he += k_comp * dc
                     # ---- scoring (truth)
                     ex, ey = xe - px, ye - py
@@ -324,7 +325,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         off_append(off_t)
                         eh = h - hs
                         if eh > PI or eh < -PI:
-                            eh = (eh + PI) % _TWO_PI - PI
+                            eh = (eh + PI) % TWO_PI - PI
                         head_append(eh)
                         straight_append(s_lo <= along_t <= s_hi)
                         if off_t > half_w or off_t < -half_w:
@@ -376,7 +377,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             if dec.action == "blend":
                                 xe += g_fix * (dec.x - xe)
                                 ye += g_fix * (dec.y - ye)
-                                he += g_fix * ((dec.heading - he + PI) % _TWO_PI - PI)
+                                he += g_fix * ((dec.heading - he + PI) % TWO_PI - PI)
                             elif dec.action == "reset":
                                 xe, ye, he = dec.x, dec.y, dec.heading
                                 lc["recalibrations"] += 1
@@ -392,11 +393,11 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                             if sch == "limit":
                                 delta = limit.update(e_est)
                             elif sch == "pid":
-                                kf.predict(e_pre - kf_e_last, (h_pre - kf_h_last + PI) % _TWO_PI - PI,
+                                kf.predict(e_pre - kf_e_last, (h_pre - kf_h_last + PI) % TWO_PI - PI,
                                            v * scan_period)
                                 if dec.action in ("blend", "reset"):
                                     ef = -(dec.x - ax) * cy + (dec.y - ay) * cx
-                                    psi_f = (dec.heading - hs + PI) % _TWO_PI - PI
+                                    psi_f = (dec.heading - hs + PI) % TWO_PI - PI
                                     if type(fix) is TrackFix:  # plain floats, no array
                                         r_e = fix.var_along(-cy, cx)
                                         r_p = fix.var_heading
