@@ -5,7 +5,10 @@ Detection files (``SCANS.json``, CONTRACT.md)::
     {"scans": [{"prior": [x, y, heading_deg], "detections": [[range_m, bearing_deg], ...]}, ...]}
 
 :func:`load_scans` reads one into padded arrays (SI radians) with located errors
-(``file:line: scans[3].detections[2]: ...``) for JSON syntax errors and wrong shapes.
+(``file:line: scans[3].detections[2]: ...``) for JSON syntax errors and wrong shapes. A file in
+the plain shape is read in bulk with numpy on its bytes (the same floats as ``json.loads``, bit
+for bit); anything else, and every file with a bad value, goes through ``json.loads`` and checks
+value by value, which say where.
 
 Lidar logs (:func:`read_log`):
 
@@ -364,13 +367,14 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
         raise InputError.single(file, f"cannot read: {exc.strerror}") from None
     bulk = _bulk_scans(raw)
     if bulk is not None:
-        pr, flat, counts = bulk
+        pdeg, flat, counts = bulk
+        # the checks of the json.loads path, at once; any failure goes there to be located
         with np.errstate(invalid="ignore"):
-            fine = (np.isfinite(pr).all() and np.isfinite(flat).all() and bool((flat[:, 0] > 0).all())
-                    and bool((np.abs(pr) <= COORD_LIMIT).all()) and bool((np.abs(flat) <= COORD_LIMIT).all()))
+            fine = (np.isfinite(pdeg).all() and np.isfinite(flat).all() and bool((flat[:, 0] > 0).all())
+                    and bool((np.abs(pdeg) <= COORD_LIMIT).all()) and bool((np.abs(flat) <= COORD_LIMIT).all()))
         if fine:
-            priors = pr.copy()
-            priors[:, 2] = np.radians(pr[:, 2])
+            priors = pdeg.copy()
+            priors[:, 2] = np.radians(pdeg[:, 2])  # the same product as math.radians
             return _scan_set(file, priors, flat, counts)
     # anything unusual or wrong: json.loads, value by value, to say where
     try:

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from .common import EXIT_FAIL, app, emit_json, err, handled, out
+from .common import EXIT_FAIL, app, err, handled, out
 
 __all__ = ["locate_cmd", "load_reflector_source", "fix_json", "fixes_json"]
 
@@ -98,6 +98,18 @@ def fixes_json(fb: Any, ids_of: Any) -> list[str]:
     Making a :class:`~reflectorcli.localize.Fix` and a dict per scan and letting ``json.dumps``
     walk them cost as much as the fixes themselves; here each reflector used is encoded once and
     each scan is one format of columns already turned to text.
+
+    Parameters
+    ----------
+    fb : FixBatch
+        Fixes of a batch of scans.
+    ids_of : callable
+        Reflector indices -> ids (:meth:`~reflectorcli.localize.Localizer.ids_of`).
+
+    Returns
+    -------
+    list of str
+        One JSON object per scan, in order (join with ``", "`` inside ``{"fixes": [...]}``).
     """
     import numpy as np
 
