@@ -268,8 +268,6 @@ class TrackingLocalizer:
                         c, qx, qy, d2 = c1, xs[c1], ys[c1], d21
             if d2 > gate2:
                 continue
-            if c in refl:
-                return None  # two detections on one reflector: let the full localizer sort it out
             w = 1.0 / (sr2 + sb2 * rr * rr)  # (sb2 * rr) * rr, as before: same bits
             W += w
             wpx = w * px
@@ -289,6 +287,8 @@ class TrackingLocalizer:
         nm = len(used)
         if nm < 3:
             return None
+        if len(set(refl)) < nm:
+            return None  # two detections on one reflector: let the full localizer sort it out
         pcx, pcy, qcx, qcy = Spx / W, Spy / W, Sqx / W, Sqy / W
         th = math.atan2((Sxy - W * pcx * qcy) - (Syx - W * pcy * qcx), (Sxx - W * pcx * qcx) + (Syy - W * pcy * qcy))
         ct, st = math.cos(th), math.sin(th)
