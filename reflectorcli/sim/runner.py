@@ -341,11 +341,17 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         lc["scans"] += 1
                         n_false = 0
                         if has_false:
-                            false_mask = sc.truth < 0
-                            n_false = int(np.count_nonzero(false_mask))
+                            truth = sc.truth
+                            if len(truth) and truth[-1] < 0:  # false returns come last (Lidar.scan)
+                                false_mask = truth < 0
+                                n_false = int(np.count_nonzero(false_mask))
                         if n_false:
                             lc["false_returns"] += n_false
-                            used_false = int((fix.assoc[false_mask] >= 0).sum()) if len(fix.assoc) == len(sc.truth) else 0
+                            if type(fix) is TrackFix:  # its matched detections, without building the array
+                                first_false = len(truth) - n_false
+                                used_false = sum(1 for d in fix._det if d >= first_false)
+                            else:
+                                used_false = int((fix.assoc[false_mask] >= 0).sum()) if len(fix.assoc) == len(truth) else 0
                             lc["false_used"] += used_false
                             lc["false_rejected"] += n_false - used_false
                         if fix.ok:
