@@ -291,6 +291,8 @@ class Lidar:
         self.bearing_noise = float(bearing_noise)
         self.miss_prob = float(miss_prob)
         self._scales: dict[int, NDArray[np.float64]] = {}
+        #: truth of k false returns (-1 each), cached per k
+        self._neg: dict[int, NDArray[np.int64]] = {}
         self.interference = tuple(z for z in interference if z.rate > 0)
         self.outages = tuple(outages)
         self.cell = float(cell)
@@ -530,12 +532,15 @@ class Lidar:
                 n_vis = len(idx)
         truth = idx
         if self.interference:
-            f = self._false_returns(x, y, uniform)
-            if f:
-                fa = np.array(f)
-                dx = np.concatenate([dx, fa[:, 0]])
-                dy = np.concatenate([dy, fa[:, 1]])
-                truth = np.concatenate([truth, np.full(len(f), -1, dtype=np.int64)])
+            fx, fy = self._false_returns(x, y, uniform)
+            if fx:
+                dx = np.concatenate((dx, fx))
+                dy = np.concatenate((dy, fy))
+                k = len(fx)
+                neg = self._neg.get(k)
+                if neg is None:
+                    neg = self._neg[k] = np.full(k, -1, dtype=np.int64)
+                truth = np.concatenate((truth, neg))
         m = len(dx)
         e = noise.take(2 * m) * self._noise_scale(m)
         ch, sh = math.cos(heading), math.sin(heading)
@@ -553,9 +558,10 @@ class Lidar:
             sc = self._scales[m] = np.concatenate([np.full(m, self.range_noise), np.full(m, self.bearing_noise)])
         return sc
 
-    def _false_returns(self, x: float, y: float, uniform: Pool) -> list[tuple[float, float]]:
-        """Offsets from the lidar of this scan's false returns (few: plain floats)."""
-        out: list[tuple[float, float]] = []
+    def _false_returns(self, x: float, y: float, uniform: Pool) -> tuple[list[float], list[float]]:
+        """Offsets from the lidar of this scan's false returns, x and y apart (few: plain floats)."""
+        fx: list[float] = []
+        fy: list[float] = []
         min2, max2 = self.min2, self.max2
         for z in self.interference:
             if z.distance(x, y) > self.max_range:
@@ -568,8 +574,9 @@ class Lidar:
                     dy = z.y0 + (z.y1 - z.y0) * u[2 * i + 1] - y
                     r2 = dx * dx + dy * dy
                     if min2 <= r2 <= max2:
-                        out.append((dx, dy))
-        return out
+                        fx.append(dx)
+                        fy.append(dy)
+        return fx, fy
 
 
 def _poisson(lam: float, uniform: Pool) -> int:
