@@ -163,14 +163,15 @@ class OffsetKalman:
 
     def update(self, e_meas: float, psi_meas: float, r_e: float, r_psi: float) -> KalmanUpdate:
         """Fuse one lidar measurement (offset, heading error, their variances)."""
-        ye = e_meas - self.e
-        yh = psi_meas - self.psi
-        s00 = self.p00 + r_e
-        s01 = self.p01
-        s11 = self.p11 + r_psi
+        e, psi, p00, p01, p11 = self.e, self.psi, self.p00, self.p01, self.p11  # locals: once per scan
+        ye = e_meas - e
+        yh = psi_meas - psi
+        s00 = p00 + r_e
+        s01 = p01
+        s11 = p11 + r_psi
         det = s00 * s11 - s01 * s01
         if det <= 0:
-            return KalmanUpdate(self.e, self.psi, False)
+            return KalmanUpdate(e, psi, False)
         i00, i01, i11 = s11 / det, -s01 / det, s00 / det
         d2 = ye * (i00 * ye + i01 * yh) + yh * (i01 * ye + i11 * yh)
         if d2 > self.gate2:
@@ -183,14 +184,13 @@ class OffsetKalman:
             return KalmanUpdate(self.e, self.psi, True)
         self._run = 0
         # K = P S^-1
-        k00 = self.p00 * i00 + self.p01 * i01
-        k01 = self.p00 * i01 + self.p01 * i11
-        k10 = self.p01 * i00 + self.p11 * i01
-        k11 = self.p01 * i01 + self.p11 * i11
-        self.e += k00 * ye + k01 * yh
-        self.psi += k10 * ye + k11 * yh
-        p00 = (1 - k00) * self.p00 - k01 * self.p01
-        p01 = (1 - k00) * self.p01 - k01 * self.p11
-        p11 = -k10 * self.p01 + (1 - k11) * self.p11
-        self.p00, self.p01, self.p11 = p00, p01, p11
-        return KalmanUpdate(self.e, self.psi, True)
+        k00 = p00 * i00 + p01 * i01
+        k01 = p00 * i01 + p01 * i11
+        k10 = p01 * i00 + p11 * i01
+        k11 = p01 * i01 + p11 * i11
+        e += k00 * ye + k01 * yh
+        psi += k10 * ye + k11 * yh
+        self.e, self.psi = e, psi
+        self.p00, self.p01, self.p11 = ((1 - k00) * p00 - k01 * p01, (1 - k00) * p01 - k01 * p11,
+                                        -k10 * p01 + (1 - k11) * p11)
+        return KalmanUpdate(e, psi, True)

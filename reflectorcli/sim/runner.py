@@ -288,11 +288,12 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     vt = 0.5 * (vr + vl)
                     wt = (vr - vl) / wb + bias * vt
                     dh = wt * dt
+                    hd = 0.5 * dh
                     if -1e-9 < dh < 1e-9:
                         chord = vt * dt
                     else:
-                        chord = vt * dt * sin(0.5 * dh) / (0.5 * dh)
-                    hm = h + 0.5 * dh
+                        chord = vt * dt * sin(hd) / hd
+                    hm = h + hd
                     px += chord * cos(hm)
                     py += chord * sin(hm)
                     h += dh
@@ -320,8 +321,10 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     ex, ey = xe - px, ye - py
                     est2 += ex * ex + ey * ey
                     if phase == 1:
-                        along_t = (px - ax) * cx + (py - ay) * cy
-                        off_t = -(px - ax) * cy + (py - ay) * cx
+                        dxa = px - ax
+                        dya = py - ay
+                        along_t = dxa * cx + dya * cy
+                        off_t = -dxa * cy + dya * cx
                         off_append(off_t)
                         eh = h - hs
                         if eh > PI or eh < -PI:
