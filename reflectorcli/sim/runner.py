@@ -41,6 +41,8 @@ _CREEP = 0.03
 _TRANSIENT_M = 1.0
 #: every this many fixed scans, the paper's two-reflector fix is computed beside the full fix
 _PAPER_EVERY = 10
+#: step noises drawn at a time (odometer, gyro, compass per step)
+_STEP_BLOCK = 3 * 1024
 
 
 def resolve_scheme(mission: Mission, scheme: str | None) -> str:
@@ -119,7 +121,9 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     tracker = parts.tracker.fresh()  # fresh counters per run, same gate grid
 
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
-    step_pool = Pool(streams[0], "normal", 3 * 4096)
+    # blocks of 3 x 1024 step noises: a Generator's stream does not depend on how it is chunked, so
+    # the block size changes no number, and a short run converts fewer unused ones to floats
+    step_pool = Pool(streams[0], "normal", _STEP_BLOCK)
     scan_noise = Pool(streams[1], "normal", 4096)
     scan_uniform = Pool(streams[2], "uniform", 4096)
 
@@ -192,7 +196,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     off_road = False
     distance = 0.0
     timed_out = False
-    noise = step_pool.floats(3 * 4096)
+    noise = step_pool.floats(_STEP_BLOCK)
     n_noise = len(noise)
     ni = 0
     _dt, wb, v_lim, dv_max, w_lim, dw_max, r_right, r_left, bias, lag = vp.packed
@@ -302,7 +306,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     distance += chord if chord >= 0 else -chord
                     # ---- sensors: odometer (nominal wheel travel), gyro, compass
                     if ni + 3 > n_noise:
-                        noise = step_pool.floats(3 * 4096)
+                        noise = step_pool.floats(_STEP_BLOCK)
                         ni = 0
                     odo = v * dt * (1.0 + s_odo * noise[ni])
                     gyro = wt + b_gyro + s_gyro * noise[ni + 1]
