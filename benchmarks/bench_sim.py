@@ -1,4 +1,4 @@
-"""Real-time factor of the mission simulator on every example mission (median of 3 runs).
+"""Real-time factor of the mission simulator on every example mission (median of 9 runs).
 
 Prints, per mission and scheme: simulated seconds, wall seconds, the real-time factor
 (simulated / wall), steps and scans, and the cost of the parts measured separately: the
@@ -9,7 +9,7 @@ visibility cells; it is reported apart ("cold"). Sub-cells of the visibility cac
 once the lidar has scanned in them a few times, so the first repeats of a mission can be a little
 slower than the later ones (the median hides that).
 
-    .venv/bin/python benchmarks/bench_sim.py [--repeats 3] [MISSION ...]
+    .venv/bin/python benchmarks/bench_sim.py [--repeats 9] [MISSION ...]
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ def calibration_cost(mission, repeats: int = 5) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("missions", nargs="*", type=Path)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=9)
     args = ap.parse_args()
     files = args.missions or sorted((ROOT / "missions").glob("*.yaml"))
     print(f"{'mission':<22} {'scheme':<6} {'sim s':>7} {'cold s':>7} {'wall s':>7} {'x real time':>11} {'x (cpu)':>8} "
