@@ -77,8 +77,8 @@ def calibrate(localizer: Localizer, prior: tuple[float, float, float], mount_x: 
     seen = 0
     reason = ""
     if own is not None:
-        for r, b in readings:
-            f = own.locate(lprior, r, b)
+        # one batched call: the calibration is the largest fixed cost of a short run
+        for f in own.locate_many([lprior] * len(readings), readings):
             n_used = len(np.unique(f.used)) if f.ok else 0
             seen = max(seen, n_used)
             if f.ok and n_used == len(corner_idx):
