@@ -151,8 +151,17 @@ def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", pat
             hi = max(float(np.nanmax(v)), lo * 1.01, res.max_std)
             lc = LineCollection(list(segs), array=v, cmap="viridis", norm=LogNorm(lo, hi), linewidths=2.0, zorder=4)
             ax.add_collection(lc)
-            cb = fig.colorbar(lc, ax=ax, fraction=0.025, shrink=0.8, pad=0.12)
-            cb.set_label("position std (CRLB) [m]")
+            # below the map (a fixed distance in inches, clear of the x label), so it never collides
+            # with the legend on the right
+            from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+            from mpl_toolkits.axes_grid1 import make_axes_locatable
+
+            cax = make_axes_locatable(ax).append_axes("bottom", size=0.12, pad=0.55)
+            cb = fig.colorbar(lc, cax=cax, orientation="horizontal")
+            cb.ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+            cb.ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v * 1000:g}"))
+            cb.ax.xaxis.set_minor_formatter(NullFormatter())
+            cb.set_label("position std (CRLB) [mm]")
 
     colours = {"ahead": "#d50000", "total": "#ff6d00", "geometry": "#aa00ff"}
     seen: set[str] = set()
