@@ -294,7 +294,8 @@ def main() -> None:
               "(JSON in, fixes, JSON out)")
         # the same per-scan work in this process, phase by phase: the subtraction above is noisy
         # on a shared machine (two ~1 s figures), this one is measured directly
-        from reflectorcli.cli.locate import CHUNK, fixes_json, load_reflector_source
+        from reflectorcli.cli.locate import CHUNK, fixes_json
+        from reflectorcli.layout import load_reflector_source
         from reflectorcli.scanlog import load_scans
 
         lay2, lidar2, _ = load_reflector_source(lay_path)

@@ -27,10 +27,11 @@ from scipy.spatial import cKDTree
 
 from .errors import InputError, Issue
 from .schema import LayoutFile, validate
-from .topology import Topology, fmt_num
+from .topology import LidarParams, Topology, fmt_num, lidar_params, load_map
 from .yamlio import atomic_write, dump_flow_yaml, load_marked
 
 __all__ = [
+    "load_reflector_source",
     "MERGE_TOL",
     "DROP_REASONS",
     "START_CASES",
@@ -500,3 +501,27 @@ def _layout_from_spec(spec: LayoutFile, file: str) -> Layout:
         dropped=tuple(Dropped(d.x, d.y, d.reason, d.road, d.node, d.by) for d in spec.dropped),
         map_path=map_path,
     )
+
+
+def load_reflector_source(path: str | os.PathLike[str]) -> tuple[Layout, LidarParams, str | None]:
+    """``(layout, lidar, warning)`` from a layout file or a map file.
+
+    A map file is laid out on the fly. A layout file takes its lidar from the map it references;
+    when that map cannot be read (or none is named) the lidar has the map schema's defaults and
+    ``warning`` says so.
+    """
+    try:
+        head = Path(path).read_text(encoding="utf-8", errors="replace")[:4096]
+    except OSError:
+        head = ""
+    if f"kind: {LAYOUT_KIND}" not in head and "roads" in head:
+        topo = load_map(path)
+        return generate_layout(topo), topo.lidar, None
+    lay = load_layout(path)
+    if lay.map_path is None:
+        return lay, lidar_params(), "warning: the layout names no map; using the default lidar noise"
+    try:
+        return lay, load_map(lay.map_path).lidar, None
+    except InputError:
+        return lay, lidar_params(), (f"warning: cannot read the layout's map {lay.map_path}; using the default "
+                                     "lidar noise (give --range-noise-m / --bearing-noise-deg)")

@@ -211,17 +211,9 @@ def two_reflector_fix(a_xy: ArrayLike, b_xy: ArrayLike, d1: float, alpha: float,
     ax, ay = float(np.asarray(a_xy, float)[0]), float(np.asarray(a_xy, float)[1])
     bx, by = float(np.asarray(b_xy, float)[0]), float(np.asarray(b_xy, float)[1])
     w = math.hypot(ax - bx, ay - by)
-    # unit vector to the left of travel (B -> A) and the travel direction (left rotated by -90 deg)
-    lx, ly = (ax - bx) / w, (ay - by) / w
-    ux, uy = ly, -lx
     yoff = (d2 * d2 - d1 * d1) / (2.0 * w)
     k = math.sqrt(max(d1 * d1 - (w / 2.0 - yoff) ** 2, 0.0))
-    mx, my = (ax + bx) / 2.0, (ay + by) / 2.0
-    cx = mx - k * ux + yoff * lx
-    cy = my - k * uy + yoff * ly
-    heading = math.atan2(ay - cy, ax - cx) - alpha
-    heading = (heading + math.pi) % _TWO_PI - math.pi
-    return cx, cy, heading
+    return _grid_line_pose(ax, ay, bx, by, w, k, yoff, alpha)
 
 
 def two_reflector_fix_sines(a_xy: ArrayLike, b_xy: ArrayLike, d1: float, alpha: float, d2: float,
@@ -244,6 +236,14 @@ def two_reflector_fix_sines(a_xy: ArrayLike, b_xy: ArrayLike, d1: float, alpha: 
     l_dist = d1 * math.cos(angle_a)
     k = d1 * math.sin(angle_a)
     yoff = w / 2.0 - l_dist
+    return _grid_line_pose(ax, ay, bx, by, w, k, yoff, alpha)
+
+
+def _grid_line_pose(ax: float, ay: float, bx: float, by: float, w: float, k: float, yoff: float,
+                    alpha: float) -> tuple[float, float, float]:
+    """The lidar's map pose from the paper's grid-line frame: ``k`` still to go to the line through
+    A (left) and B (right), ``yoff`` left of the road centre, ``alpha`` the bearing of A."""
+    # unit vector to the left of travel (B -> A) and the travel direction (left rotated by -90 deg)
     lx, ly = (ax - bx) / w, (ay - by) / w
     ux, uy = ly, -lx
     mx, my = (ax + bx) / 2.0, (ay + by) / 2.0

@@ -21,7 +21,7 @@ from shapely import affinity
 from numpy.typing import NDArray
 
 from .errors import InputError, Issue
-from .schema import MapFile, RoadSpec, validate
+from .schema import LidarSpec, MapFile, RoadSpec, validate
 from .yamlio import Marked, load_marked
 
 __all__ = [
@@ -35,6 +35,7 @@ __all__ = [
     "Reference",
     "InterferenceZone",
     "LidarParams",
+    "lidar_params",
     "ReflectorParams",
     "Topology",
     "fmt_num",
@@ -299,6 +300,13 @@ class Topology:
 
 
 # ----------------------------------------------------------------------------- loading
+
+
+def lidar_params(spec: LidarSpec | None = None) -> LidarParams:
+    """The map file's lidar section in SI units; without one, the schema's defaults."""
+    li = spec if spec is not None else LidarSpec()
+    return LidarParams(li.max_range_m, li.min_range_m, math.radians(li.resolution_deg),
+                       li.range_noise_m, math.radians(li.bearing_noise_deg), li.rate_hz, li.mount_x_m)
 
 
 def load_map(path: str | os.PathLike[str]) -> Topology:
@@ -596,8 +604,7 @@ def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> T
         obstacles=tuple(obstacles),
         references=tuple(references),
         interference=tuple(zones),
-        lidar=LidarParams(li.max_range_m, li.min_range_m, math.radians(li.resolution_deg),
-                          li.range_noise_m, math.radians(li.bearing_noise_deg), li.rate_hz, li.mount_x_m),
+        lidar=lidar_params(li),
         reflectors=ReflectorParams(rf.diameter_m, rf.height_m, rf.setback_m,
                                    tuple((p[0], p[1]) for p in rf.omit),
                                    tuple((e.id, e.at[0], e.at[1]) for e in rf.extra)),

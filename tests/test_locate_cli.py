@@ -121,7 +121,8 @@ def test_locate_json_bytes_are_the_per_scan_reference(tmp_path, paper):
     """The --json output built from the batch arrays, byte for byte: the previous implementation
     (a ``Fix`` and a ``fix_json`` dict per scan through ``json.dumps``), and per scan the
     one-scan ``Localizer.locate``, on a few hundred scans with refusals."""
-    from reflectorcli.cli.locate import CHUNK, fix_json, load_reflector_source
+    from reflectorcli.cli.locate import CHUNK, fix_json
+    from reflectorcli.layout import load_reflector_source
     from reflectorcli.localize import Localizer, simulate_detections
     from reflectorcli.scanlog import load_scans
 

@@ -15,37 +15,10 @@ import typer
 
 from .common import EXIT_FAIL, app, err, handled, out
 
-__all__ = ["locate_cmd", "load_reflector_source", "fix_json", "fixes_json"]
+__all__ = ["locate_cmd", "fix_json", "fixes_json"]
 
 #: Scans per vectorised batch: bounds memory (a few kB per scan) while keeping numpy busy.
 CHUNK = 4096
-
-
-def load_reflector_source(path: Path) -> tuple[Any, Any, str | None]:
-    """``(layout, lidar params or None, warning or None)`` from a layout file or a map file.
-
-    A map file is laid out on the fly; a layout file takes the lidar from the map it references
-    when that map can be read.
-    """
-    from ..errors import InputError
-    from ..layout import generate_layout, load_layout
-    from ..topology import load_map
-
-    try:
-        head = path.read_text(encoding="utf-8", errors="replace")[:4096]
-    except OSError:
-        head = ""
-    if "kind: reflectorcli/layout" not in head and "roads" in head:
-        topo = load_map(path)
-        return generate_layout(topo), topo.lidar, None
-    lay = load_layout(path)
-    if lay.map_path is not None:
-        try:
-            return lay, load_map(lay.map_path).lidar, None
-        except InputError:
-            return lay, None, (f"warning: cannot read the layout's map {lay.map_path}; using the default "
-                               "lidar noise (give --range-noise-m / --bearing-noise-deg)")
-    return lay, None, "warning: the layout names no map; using the default lidar noise"
 
 
 def _r6(v: float) -> float | None:
@@ -180,16 +153,14 @@ def locate_cmd(
     with handled():
         import numpy as np
 
+        from ..layout import load_reflector_source
         from ..localize import Localizer
         from ..scanlog import load_scans
-        from ..topology import LidarParams
 
         t0 = time.perf_counter()
         lay, lidar, warning = load_reflector_source(layout_file)
-        if lidar is None:
-            lidar = LidarParams(30.0, 0.1, math.radians(0.25), 0.01, math.radians(0.1), 10.0, 0.3)
-            if warning and range_noise_m is None and bearing_noise_deg is None:
-                err.print(warning, markup=False)
+        if warning and range_noise_m is None and bearing_noise_deg is None:
+            err.print(warning, markup=False)
         if range_noise_m is not None:
             lidar = replace(lidar, range_noise=range_noise_m)
         if bearing_noise_deg is not None:

@@ -74,16 +74,12 @@ def scan_cmd(
         pose0 = parse_prior(prior) if prior is not None else None
         loc = lay = None
         if locate_against is not None:
+            from ..layout import load_reflector_source
             from ..localize import Localizer
-            from .locate import load_reflector_source
 
             lay, lidar, warning = load_reflector_source(locate_against)
-            if lidar is None:
-                from ..topology import LidarParams
-
-                lidar = LidarParams(30.0, 0.1, math.radians(0.25), 0.01, math.radians(0.1), 10.0, 0.3)
-                if warning:
-                    err.print(warning, markup=False)
+            if warning:
+                err.print(warning, markup=False)
             loc = Localizer.from_layout(lay, lidar)
         radius = radius_m if radius_m is not None else (lay.diameter / 2 if lay is not None else DEFAULT_RADIUS_M)
         frames = read_log(log, topic=topic)
