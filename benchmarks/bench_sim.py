@@ -9,7 +9,12 @@ visibility cells; it is reported apart ("cold"). Sub-cells of the visibility cac
 once the lidar has scanned in them a few times, so the first repeats of a mission can be a little
 slower than the later ones (the median hides that).
 
-    .venv/bin/python benchmarks/bench_sim.py [--repeats 9] [MISSION ...]
+Then the tracking figures issue 5 asks for, over several seeds with 1 % wheel-radius mismatch and
+0.2 deg/m heading bias forced on every mission: goals reached on the road, the worst RMS offset on
+straights (PID target <= 10 mm) and the largest offset (the limit scheme must stay on the road).
+Missions named ``tune-*`` carry deliberately poor gains and are left out of that part.
+
+    .venv/bin/python benchmarks/bench_sim.py [--repeats 9] [--seeds 8] [MISSION ...]
 """
 
 from __future__ import annotations
@@ -80,10 +85,35 @@ def calibration_cost(mission, repeats: int = 5) -> float:
     return statistics.median(times) * 1e3
 
 
+def tracking(files: list[Path], seeds: int) -> None:
+    """Reached-on-road counts and offsets over ``seeds`` seeds under the issue's mechanical errors."""
+    errors = {"vehicle.wheel_radius_mismatch": 0.01, "vehicle.heading_bias_deg_per_m": 0.2}
+    print(f"\ntracking over {seeds} seeds, wheel mismatch 1 %, heading bias 0.2 deg/m")
+    print(f"{'mission':<22} {'scheme':<6} {'on road':>8} {'worst straight RMS mm':>22} {'max offset mm':>14}")
+    worst_pid, all_on_road = 0.0, True
+    for f in files:
+        mission = load_mission(f)
+        if mission.name.startswith("tune-"):
+            continue
+        mission = mission.with_overrides(errors)
+        for scheme in ("limit", "pid"):
+            runs = [simulate(mission, seed=mission.spec.seed + i, scheme=scheme).summary() for i in range(seeds)]
+            ok = sum(r["reached_goal"] and r["on_road"] for r in runs)
+            straight = max(r["tracking"]["straight_rms_m"] for r in runs) * 1e3
+            peak = max(r["tracking"]["cross_track_max_m"] for r in runs) * 1e3
+            all_on_road &= all(r["on_road"] for r in runs)
+            if scheme == "pid":
+                worst_pid = max(worst_pid, straight)
+            print(f"{mission.name:<22} {scheme:<6} {ok:>4}/{seeds:<3} {straight:22.1f} {peak:14.1f}")
+    print(f"PID worst straight RMS {worst_pid:.1f} mm (target <= 10 mm); limit and PID "
+          f"{'always stayed on the road' if all_on_road else 'LEFT THE ROAD in some run'}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("missions", nargs="*", type=Path)
     ap.add_argument("--repeats", type=int, default=9)
+    ap.add_argument("--seeds", type=int, default=8, help="seeds per mission and scheme for the tracking figures")
     args = ap.parse_args()
     files = args.missions or sorted((ROOT / "missions").glob("*.yaml"))
     print(f"{'mission':<22} {'scheme':<6} {'sim s':>7} {'cold s':>7} {'wall s':>7} {'x real time':>11} {'x (cpu)':>8} "
@@ -115,6 +145,7 @@ def main() -> int:
                   f"   {'ok' if res.ok else 'FAILED'}")
     print(f"\nslowest: {worst:.0f}x real time (target >= 1000x at dt 0.02 s with a 10-15 Hz lidar); "
           f"machine load {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+    tracking(files, args.seeds)
     return 0
 
 
