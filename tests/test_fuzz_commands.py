@@ -32,27 +32,36 @@ def n_cases(base: int) -> int:
     return max(1, int(base * SCALE))
 
 
-def check_outcome(res, path: Path, ok_codes=(0, 1, 2)) -> None:
+def check_outcome(res, path: Path, ok_codes=(0, 1, 2), own_file=False) -> None:
+    """Exit code allowed, no traceback; exit 2 starts with a located message naming the given file
+    (``own_file``) or a file beside it (a layout's map, a mission's layout)."""
     assert res.exit_code in ok_codes, (res.exit_code, res.stderr[-2000:])
     assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr[-2000:]
     if res.exit_code == 2:
         first = res.stderr.splitlines()[0] if res.stderr else ""
         assert LOCATED.match(first), res.stderr[-2000:]
-        assert first.startswith(str(path)) or first.startswith(str(path.parent)), res.stderr[-2000:]
+        prefixes = (str(path),) if own_file else (str(path), str(path.parent))
+        assert first.startswith(prefixes), res.stderr[-2000:]
 
 
-def fuzz(src_text: str, path: Path, n: int, args_for, name: str, ok_codes=(0, 1, 2)) -> None:
+def fuzz(src_text: str, path: Path, n: int, args_for, name: str, ok_codes=(0, 1, 2), own_file=False) -> None:
     for k, mutated in enumerate(mutations(src_text, n, seed=zlib.crc32(name.encode()))):
         path.write_text(mutated)
         res = run_cli(*args_for(path))
         try:
-            check_outcome(res, path, ok_codes)
+            check_outcome(res, path, ok_codes, own_file)
         except AssertionError:
             print(f"--- {name} case {k}:\n{mutated}")
             raise
 
 
 # ------------------------------------------------------------------------------------------ maps
+@pytest.mark.parametrize("src", SMALL_MAPS, ids=[m.stem for m in SMALL_MAPS])
+def test_fuzz_layout(tmp_path, src):
+    fuzz(src.read_text(), tmp_path / src.name, n_cases(500), lambda p: ("layout", p, "--json"), src.name,
+         own_file=True)
+
+
 @pytest.mark.parametrize("src", SMALL_MAPS, ids=[m.stem for m in SMALL_MAPS])
 def test_fuzz_check_on_mutated_maps(tmp_path, src):
     path = tmp_path / src.name

@@ -1,6 +1,6 @@
 """Hypothesis fuzz: arbitrary YAML structures where a map is expected never crash ``layout`` or ``check``.
 
-The mutation fuzz (tests/test_fuzz.py) edits real files line by line; this one builds documents
+The mutation fuzz (tests/test_fuzz_commands.py) edits real files line by line; this one builds documents
 that keep the map's keys but fill them with any YAML value, so every validator sees shapes its
 author did not think of.
 """
@@ -58,12 +58,10 @@ def _paths(node, prefix=()):
             yield from _paths(v, prefix + (i,))
 
 
-@st.composite
-def maps_strategy(draw):
-    """A valid map with one to three places (any depth) replaced by arbitrary YAML values."""
-    doc = draw(valid_map())
-    for _ in range(draw(st.integers(0, 3))):
-        paths = [p for p in _paths(doc) if p]
+def _corrupt(draw, doc, edits: int, replacement, keep=()):
+    """Delete or replace ``edits`` places of ``doc`` (any depth, but not the paths in ``keep``)."""
+    for _ in range(edits):
+        paths = [p for p in _paths(doc) if p and p not in keep]
         if not paths:
             break
         path = draw(st.sampled_from(paths))
@@ -73,8 +71,14 @@ def maps_strategy(draw):
         if draw(st.booleans()) and isinstance(parent, dict):
             del parent[path[-1]]
         else:
-            parent[path[-1]] = draw(values)
+            parent[path[-1]] = draw(replacement)
     return doc
+
+
+@st.composite
+def maps_strategy(draw):
+    """A valid map with zero to three places (any depth) replaced by arbitrary YAML values."""
+    return _corrupt(draw, draw(valid_map()), draw(st.integers(0, 3)), values)
 
 
 maps = maps_strategy()
@@ -104,18 +108,9 @@ def missions_strategy(draw):
     """The fine-shuttle mission (map path absolute) with one to three leaves replaced or deleted."""
     doc = yaml.safe_load(MISSION_SRC.read_text())
     doc["map"] = str((MISSION_SRC.parent / doc["map"]).resolve())
-    for _ in range(draw(st.integers(1, 3))):
-        paths = [p for p in _paths(doc) if p and p != ("map",)]
-        path = draw(st.sampled_from(paths))
-        parent = doc
-        for key in path[:-1]:
-            parent = parent[key]
-        if draw(st.booleans()) and isinstance(parent, dict):
-            del parent[path[-1]]
-        else:
-            parent[path[-1]] = draw(st.one_of(values, st.sampled_from(
-                [0.0, -0.5, 1e-6, 1e6, 0.99, 50.0, "pid", "limit", "CHG1", "P1", "n_0_0"])))
-    return doc
+    replacement = st.one_of(values, st.sampled_from(
+        [0.0, -0.5, 1e-6, 1e6, 0.99, 50.0, "pid", "limit", "CHG1", "P1", "n_0_0"]))
+    return _corrupt(draw, doc, draw(st.integers(1, 3)), replacement, keep=(("map",),))
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=list(HealthCheck), derandomize=True)
