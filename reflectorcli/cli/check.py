@@ -47,7 +47,9 @@ def check_cmd(
         help="Check this layout file (from `layout -o`, or an as-built one) instead of generating the layout.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
     plot: Annotated[Optional[Path], typer.Option(
-        "--plot", metavar="FILE.svg|png", help="Draw the map with gaps and the geometry quality along roads.")] = None,
+        "--plot", metavar="FILE.svg|png",
+        help="Draw the map: roads coloured by the reflectors visible ahead (exact counts, each direction on its "
+             "right-hand side), gaps beside them.")] = None,
     max_std_m: Annotated[float, typer.Option(
         "--max-std-m", metavar="X", min=0.0,
         help="Tolerance of the position std (Cramér-Rao bound) of a fix; above it a stretch is a "

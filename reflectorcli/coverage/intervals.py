@@ -83,6 +83,8 @@ __all__ = [
     "CalibrationCheck",
     "AssociationMargin",
     "GeometryProfile",
+    "CountProfile",
+    "RoadCounts",
     "CoverageResult",
     "ConvexParts",
     "convex_parts",
@@ -190,6 +192,78 @@ class GeometryProfile:
 
 
 @dataclass(frozen=True, eq=False)
+class RoadCounts:
+    """Stretches of the road centre line with a constant count of visible reflectors (struct of
+    arrays, one entry per stretch, ordered by segment, then direction, then position).
+
+    Each stretch lies on one straight segment; arc lengths are along the road from its first point
+    (the reference point's, as for gaps), for either direction.
+    """
+
+    seg: NDArray[np.int64]  # index into the map's segments (road by road, in road order)
+    road: NDArray[np.int64]  # index into the map's roads
+    direction: NDArray[np.int8]  # +1 / -1
+    s0: NDArray[np.float64]  # arc length along the road, s0 < s1
+    s1: NDArray[np.float64]
+    count: NDArray[np.int64]
+    #: the reference point on the centre line at s0 and s1, and the segment's "+" unit vector
+    p0: NDArray[np.float64]
+    p1: NDArray[np.float64]
+    u: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.s0)
+
+
+@dataclass(frozen=True, eq=False)
+class CountProfile:
+    """The exact counts behind the gaps and the per-road minima: per road segment, travel direction
+    and kind (ahead / in all), the elementary stretches of the reference point's position between
+    consecutive visibility-interval ends, each with its count (nothing sampled). Read it with
+    :meth:`stretches`."""
+
+    seg_road: NDArray[np.int64]  # per segment
+    seg_offset: NDArray[np.float64]  # per segment: arc length of its first point along its road
+    seg_a: NDArray[np.float64]  # (S, 2) first point
+    seg_u: NDArray[np.float64]  # (S, 2) unit direction
+    seg_length: NDArray[np.float64]
+    chan: NDArray[np.int64]  # 4 * seg + 2 * (direction == "-") + (kind == "total")
+    s0: NDArray[np.float64]  # along the segment
+    s1: NDArray[np.float64]
+    count: NDArray[np.int64]
+    #: the stretches that set the per-road minima: not a sliver shorter than MIN_GAP_M (a point where
+    #: one reflector leaves as another enters) unless inside a gap
+    counts_for_minimum: NDArray[np.bool_]
+
+    def stretches(self, kind: str = "ahead") -> RoadCounts:
+        """Maximal stretches of constant count (``kind``: ``"ahead"`` or ``"total"``). Slivers that
+        set no minimum are left out and their neighbours meet over them, so the stretches of a
+        segment and direction tile it, and their smallest count per road and direction is
+        ``roads[].min_ahead`` (``min_total``)."""
+        if kind not in ("ahead", "total"):
+            raise ValueError(f"kind must be 'ahead' or 'total', not {kind!r}")
+        sel = (self.chan % 2) == (0 if kind == "ahead" else 1)
+        c, a, b, n, keep = self.chan[sel], self.s0[sel], self.s1[sel], self.count[sel], self.counts_for_minimum[sel]
+        # a channel made only of slivers (a segment shorter than MIN_GAP_M) keeps them all
+        has = np.zeros(4 * len(self.seg_road), dtype=bool)
+        has[c[keep]] = True
+        keep = keep | ~has[c]
+        c, a, b, n = c[keep], a[keep], b[keep], n[keep]
+        if len(c):
+            same = (c[1:] == c[:-1]) & (a[1:] <= b[:-1] + MIN_GAP_M)
+            # close the holes left by the slivers, then join neighbours with equal counts
+            b = b.copy()
+            b[:-1][same] = a[1:][same]
+            start = np.flatnonzero(np.concatenate([[True], ~same | (n[1:] != n[:-1])]))
+            c, a, b, n = c[start], a[start], np.maximum.reduceat(b, start), n[start]
+        seg = c // 4
+        off = self.seg_offset[seg]
+        u = self.seg_u[seg]
+        return RoadCounts(seg, self.seg_road[seg], np.where((c // 2) % 2 == 0, 1, -1).astype(np.int8),
+                          off + a, off + b, n, self.seg_a[seg] + a[:, None] * u, self.seg_a[seg] + b[:, None] * u, u)
+
+
+@dataclass(frozen=True, eq=False)
 class CoverageResult:
     """Everything ``check`` reports. Render with :func:`reflectorcli.report.coverage_report.coverage_summary`."""
 
@@ -205,6 +279,8 @@ class CoverageResult:
     worst_at: tuple[str, str, float, float] | None  # road, direction, x, y
     association: AssociationMargin
     profile: GeometryProfile = field(repr=False)
+    #: the exact counts along every road and direction (what ``check --plot`` colours roads by)
+    counts: CountProfile | None = field(default=None, repr=False)
 
     @property
     def samples(self) -> int:
@@ -1141,8 +1217,10 @@ def _assemble(topo: "Topology", layout: "Layout", segs: _Segs, counts: _Counts, 
             float(profile.xy[w, 0]), float(profile.xy[w, 1]))
     else:
         worst, worst_at = math.inf, None
+    count_profile = CountProfile(segs.road, segs.offset, segs.a, segs.u, segs.length, chan, counts.s0, counts.s1,
+                                 counts.count, long_enough)
     return CoverageResult(topo.name, len(layout), topo.road_length, float(max_std), float(step), gaps,
-                          tuple(roads), calib, worst, worst_at, assoc, profile)
+                          tuple(roads), calib, worst, worst_at, assoc, profile, count_profile)
 
 
 def _merge_gaps(topo: "Topology", rows: list[tuple[int, int, str, float, float]]) -> tuple[Gap, ...]:

@@ -22,7 +22,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from reflectorcli.model.layout import Layout
     from reflectorcli.model.topology import Topology
 
-__all__ = ["coverage_summary", "plot_coverage"]
+__all__ = ["AHEAD_CAP", "ahead_colours", "ahead_lines", "coverage_summary", "plot_coverage"]
 
 
 def _mm(v: float) -> str:
@@ -131,12 +131,69 @@ def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: fl
     return Group(*parts)
 
 
+#: Counts at or above this share the top colour of the ``check --plot`` colour scale ("≥ 10").
+AHEAD_CAP = 10
+
+
+def ahead_colours(need: int, cap: int) -> list[str]:
+    """Colours of the counts ``0 .. cap``: red shades below ``need``, a sequential map from it on."""
+    from matplotlib import colormaps
+    from matplotlib.colors import to_hex
+
+    reds = colormaps["Reds"]
+    below = [to_hex(reds(0.95 - 0.45 * k / max(need - 1, 1))) for k in range(need)]
+    seq = colormaps["YlGnBu"]
+    n_ok = cap - need + 1
+    above = [to_hex(seq(0.3 + 0.65 * k / max(n_ok - 1, 1))) for k in range(n_ok)]
+    return below + above
+
+
+def ahead_lines(res: "CoverageResult", offset: float, cap: int = AHEAD_CAP) -> tuple[np.ndarray, np.ndarray]:
+    """Line pieces ``(N, 2, 2)`` and their counts (capped at ``cap``) of the visible-ahead count
+    along every road: each travel direction on its own right-hand side, ``offset`` metres (per
+    segment, an array) from the centre line. Pieces come from the exact stretches (their ends are
+    visibility-interval ends); neighbours that fall into the same colour are joined. Pieces that
+    meet at a road's corner are lengthened by the offset so the two sides close up there."""
+    prof = res.counts
+    if prof is None:
+        return np.zeros((0, 2, 2)), np.zeros(0, dtype=np.int64)
+    st = prof.stretches("ahead")
+    val = np.minimum(st.count, cap)
+    if len(val):
+        first = np.concatenate([[True], (st.seg[1:] != st.seg[:-1]) | (st.direction[1:] != st.direction[:-1])
+                                | (val[1:] != val[:-1])])
+        start = np.flatnonzero(first)
+        last = np.concatenate([start[1:], [len(val)]]) - 1
+    else:
+        start = last = np.zeros(0, dtype=np.int64)
+    seg, sign, val = st.seg[start], st.direction[start].astype(float), val[start]
+    s0, s1 = st.s0[start], st.s1[last]
+    p0, p1, u = st.p0[start].copy(), st.p1[last].copy(), st.u[start]
+    off = np.broadcast_to(np.asarray(offset, dtype=float), (len(prof.seg_road),))[seg]
+    # lengthen at interior corners of a road (not at its ends)
+    n_seg = len(prof.seg_road)
+    seg_lo = prof.seg_offset[seg]
+    seg_hi = seg_lo + prof.seg_length[seg]
+    prev_same = np.concatenate([[False], prof.seg_road[1:] == prof.seg_road[:-1]])
+    next_same = np.concatenate([prof.seg_road[:-1] == prof.seg_road[1:], [False]]) if n_seg else prev_same
+    at_lo = (s0 <= seg_lo + 1e-9) & prev_same[seg]
+    at_hi = (s1 >= seg_hi - 1e-9) & next_same[seg]
+    p0 -= np.where(at_lo, off, 0.0)[:, None] * u
+    p1 += np.where(at_hi, off, 0.0)[:, None] * u
+    # right of the travel direction t = sign * u is (t_y, -t_x)
+    right = sign[:, None] * np.stack([u[:, 1], -u[:, 0]], axis=1) * off[:, None]
+    return np.stack([p0 + right, p1 + right], axis=1), val.astype(np.int64)
+
+
 def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", path: str | os.PathLike[str]) -> None:
-    """The map with gaps (red, drawn beside the road on the travel direction's right) and the
-    geometry quality along roads (centre lines coloured by the worse sampled position std of
-    the two directions)."""
+    """The map with every road coloured by the number of reflectors visible ahead (the exact
+    counts, each travel direction drawn on its right-hand side of the centre line), gaps beside the
+    road on the travel direction's right (outside the count line) and the reflectors."""
     from matplotlib.collections import LineCollection
-    from matplotlib.colors import LogNorm
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.lines import Line2D
+
+    from reflectorcli.coverage.intervals import NEED_AHEAD
 
     from .plots import draw_layout, draw_map, new_map_axes, save_figure
 
@@ -145,35 +202,30 @@ def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", pat
     draw_map(ax, topo)
     draw_layout(ax, topo, layout)
 
-    # geometry quality: per road and arc length, the worse of the two directions
-    prof = res.profile
-    if len(prof):
-        std = np.where(np.isfinite(prof.std), prof.std, np.nan)
-        key = prof.road.astype(np.int64) * 10**12 + np.rint(prof.s * 1e6).astype(np.int64)
-        order = np.lexsort((prof.direction, key))
-        ukey, first = np.unique(key[order], return_index=True)
-        worst = np.fmax.reduceat(std[order], first)
-        xy = prof.xy[order][first]
-        road_of = ukey // 10**12
-        ok = (road_of[:-1] == road_of[1:]) & np.isfinite(worst[:-1]) & np.isfinite(worst[1:])
-        segs = np.stack([xy[:-1][ok], xy[1:][ok]], axis=1)
-        if len(segs):
-            v = np.maximum(worst[:-1][ok], worst[1:][ok])
-            lo = max(float(np.nanmin(v)), 1e-6)
-            hi = max(float(np.nanmax(v)), lo * 1.01, res.max_std)
-            lc = LineCollection(list(segs), array=v, cmap="viridis", norm=LogNorm(lo, hi), linewidths=2.0, zorder=4)
-            ax.add_collection(lc)
-            # below the map (a fixed distance in inches, clear of the x label), so it never collides
-            # with the legend on the right
-            from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
-            from mpl_toolkits.axes_grid1 import make_axes_locatable
+    # visible ahead, per direction: a line inside the corridor on the travel direction's right,
+    # as wide as a fifth of the road (in points, between 0.5 and 3)
+    ax.apply_aspect()
+    x0, x1 = ax.get_xlim()
+    pt_per_m = ax.get_position().width * fig.get_figwidth() * 72.0 / max(x1 - x0, 1e-9)
+    widths = np.array([s.width for s in topo.segments], dtype=float)
+    lines, val = ahead_lines(res, 0.17 * widths)
+    lw = float(np.clip(0.2 * float(np.median(widths)) * pt_per_m, 0.5, 3.0)) if len(widths) else 1.0
+    cap = max(AHEAD_CAP, NEED_AHEAD + 1)
+    cmap = ListedColormap(ahead_colours(NEED_AHEAD, cap))
+    norm = BoundaryNorm(np.arange(-0.5, cap + 1.0), cmap.N)
+    lc = LineCollection(list(lines), array=val, cmap=cmap, norm=norm, linewidths=lw, capstyle="butt", zorder=4)
+    ax.add_collection(lc)
+    ax.add_line(Line2D([], [], color=cmap(norm(NEED_AHEAD + 2)), lw=2.0,
+                       label="road colour: reflectors visible ahead,\neach direction on its right-hand side"))
+    from mpl_toolkits.axes_grid1 import make_axes_locatable
 
-            cax = make_axes_locatable(ax).append_axes("bottom", size=0.12, pad=0.55)
-            cb = fig.colorbar(lc, cax=cax, orientation="horizontal")
-            cb.ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-            cb.ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v * 1000:g}"))
-            cb.ax.xaxis.set_minor_formatter(NullFormatter())
-            cb.set_label("position std (CRLB) [mm]")
+    # below the map (a fixed distance in inches, clear of the x label), so it never collides with
+    # the legend on the right
+    cax = make_axes_locatable(ax).append_axes("bottom", size=0.12, pad=0.55)
+    cb = fig.colorbar(lc, cax=cax, orientation="horizontal", ticks=np.arange(cap + 1))
+    cb.ax.set_xticklabels([str(k) for k in range(cap)] + [f"≥{cap}"])
+    cb.ax.tick_params(length=0)
+    cb.set_label(f"reflectors visible ahead (each direction on its right; red: below the {NEED_AHEAD} a fix needs)")
 
     colours = {"ahead": "#d50000", "total": "#ff6d00", "geometry": "#aa00ff"}
     seen: set[str] = set()
@@ -190,8 +242,7 @@ def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", pat
         else:
             ax.plot(shifted[:, 0], shifted[:, 1], color=colours[g.reason], lw=3, solid_capstyle="butt", zorder=7,
                     label=label)
-    if seen:
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     save_figure(fig, path)
 
 

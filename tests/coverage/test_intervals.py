@@ -539,3 +539,75 @@ def test_flat_reflector_needs_width_and_facing():
     with pytest.raises(ValidationError, match="facing_deg"):
         topo_from({"roads": [{"id": "r", "points": [[0, 0], [4, 0]]}],
                    "reflectors": {"extra": [{"id": "F", "at": [1, 2], "type": "flat", "width_m": 0.1}]}})
+
+
+# ----------------------------------------------------------------------------- counts along roads (check --plot)
+
+
+def stretch_rows(res, kind="ahead"):
+    st = res.counts.stretches(kind)
+    return [("+" if d > 0 else "-", round(float(a), 9), round(float(b), 9), int(n))
+            for d, a, b, n in zip(st.direction, st.s0, st.s1, st.count)]
+
+
+def test_count_stretches_hand_computed():
+    """The visible-ahead count along a road, piece by piece (the case of test_ahead_rule_at_grid_lines):
+    pairs of poles on the grid lines x = 2.5 and 5.5, the lidar 0.3 m ahead of the reference point.
+    Going "+", both pairs are ahead until the lidar reaches x = 2.5 (s = 2.2), then the pair at 5.5
+    until s = 5.2, then none; going "-" the lidar is 0.3 m behind, so the pairs fall behind at
+    s = 5.8 and 2.8. No pole hides another here; all four are in range everywhere."""
+    topo = topo_from({"roads": [{"id": "r", "points": [[0, 0], [8, 0]]}],
+                      "lidar": {"max_range_m": 30, "mount_x_m": 0.3}})
+    res = check_coverage(topo, custom_layout(topo, [[2.5, 0.5], [2.5, -0.5], [5.5, 0.5], [5.5, -0.5]]))
+    assert stretch_rows(res) == [("+", 0.0, 2.2, 4), ("+", 2.2, 5.2, 2), ("+", 5.2, 8.0, 0),
+                                 ("-", 0.0, 2.8, 0), ("-", 2.8, 5.8, 2), ("-", 5.8, 8.0, 4)]
+    assert stretch_rows(res, "total") == [("+", 0.0, 8.0, 4), ("-", 0.0, 8.0, 4)]
+    # poles in line with the road hide the ones behind them: one ahead each way, all along
+    res = check_coverage(topo, custom_layout(topo, [[10, 0], [11, 0], [12, 0], [-2, 0], [-3, 0]]))
+    assert stretch_rows(res) == [("+", 0.0, 8.0, 1), ("-", 0.0, 8.0, 1)]
+    with pytest.raises(ValueError):
+        res.counts.stretches("behind")
+
+
+def assert_counts_match_brute(topo, lay, tol=1e-6):
+    """At every brute-force sample away from a stretch end, the exact count is the sampled one."""
+    res = check_coverage(topo, lay)
+    brute = brute_force_coverage(topo, lay, step=STEP)
+    compared = 0
+    for kind, want in (("ahead", brute.ahead), ("total", brute.total)):
+        st = res.counts.stretches(kind)
+        for ri in range(len(topo.roads)):
+            for sign in (1, -1):
+                sel = (st.road == ri) & (st.direction == sign)
+                a, b, n = st.s0[sel], st.s1[sel], st.count[sel]
+                # the stretches of each segment tile it, and the segments tile the road
+                assert a[0] == 0.0 and b[-1] == pytest.approx(topo.roads[ri].length, abs=1e-12)
+                assert np.all(np.abs(a[1:] - b[:-1]) <= 1e-9)
+                for s, w in zip(brute.s[(brute.road == ri) & (brute.direction == sign)],
+                                want[(brute.road == ri) & (brute.direction == sign)]):
+                    inside = np.flatnonzero((a + tol < s) & (s < b - tol))
+                    if len(inside):
+                        assert len(inside) == 1
+                        assert n[inside[0]] == w, (topo.roads[ri].id, sign, kind, float(s), int(n[inside[0]]), int(w))
+                        compared += 1
+    return res, compared
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_count_stretches_agree_with_brute_force_on_random_maps(seed: int):
+    # random_map has a road with a corner ("l"); random_scatter a polyline road and hiding poles
+    for topo, lay in (random_map(seed), random_scatter(seed)):
+        _, compared = assert_counts_match_brute(topo, lay)
+        assert compared > 200
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_count_stretches_minima_are_the_road_minima(seed: int):
+    """The smallest count of the stretches per road and direction is roads[].min_ahead / min_total."""
+    for topo, lay in (random_map(seed), random_scatter(seed)):
+        res = check_coverage(topo, lay)
+        for kind, attr in (("ahead", "min_ahead"), ("total", "min_total")):
+            st = res.counts.stretches(kind)
+            for ri, road in enumerate(res.roads):
+                got = tuple(int(st.count[(st.road == ri) & (st.direction == d)].min()) for d in (1, -1))
+                assert got == getattr(road, attr), (road.road, kind)
