@@ -1,7 +1,7 @@
 """map-reflectors on a 114 m drive through paper-1m (issue 15: a 100 m drive maps in <= 30 s).
 
 The world: σ 10 mm installation error, three reflectors moved by 10 cm, one missing, one
-unexpected (tests/helpers_bags.py). Prints the drive's length, the bag's writing time, the
+unexpected (tests/support/helpers_bags.py). Prints the drive's length, the bag's writing time, the
 mapping time (whole in-process call: reading, extraction, association, adjustment, coverage)
 and the RMS of the estimates against the world's truth, and whether exactly the moved, missing
 and unexpected reflectors were flagged.
@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "tests" / "support"))
 
 from helpers_bags import MISSING, MOVED, perturbed_pick_run  # noqa: E402
 

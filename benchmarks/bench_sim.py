@@ -1,6 +1,7 @@
 """Real-time factor of the mission simulator on every example mission (median of 9 runs).
 
-Prints, per mission and scheme: simulated seconds, wall seconds, the real-time factor
+Prints, per mission and scheme (each example mission as it is and with issue 13's strong
+mechanical error: 4 % wheel mismatch, 0.3 deg/m heading bias, compass and gyro biases): simulated seconds, wall seconds, the real-time factor
 (simulated / wall), steps and scans, and the cost of the parts measured separately: the
 calibration at the start node (a fixed cost per run: five full fixes), the lidar model and the
 fix per scan (on the run's own poses), and what is left per step (the inlined step loop, the
@@ -193,8 +194,14 @@ def main() -> int:
     print(f"{'mission':<22} {'scheme':<6} {'sim s':>7} {'cold s':>7} {'wall s':>7} {'x real time':>11} {'x (cpu)':>8} "
           f"{'steps':>6} {'scans':>6} {'calib ms':>8} {'us/step':>8} {'lidar us/scan':>13} {'fix us/scan':>11}")
     worst = math.inf
+    cases = []
     for f in files:
-        mission = load_mission(f)
+        base = load_mission(f)
+        cases.append(base)
+        if not base.name.startswith("tune-"):  # and with strong mechanical error (issue 12's second case)
+            cases.append(base.with_overrides(ISSUE13_SETS["4 % mismatch"]))
+    for k, mission in enumerate(cases):
+        label = mission.name if k == 0 or cases[k - 1].name != mission.name else "  + 4 % mismatch"
         for scheme in ("limit", "pid"):
             t0 = time.perf_counter()
             res = simulate(mission, scheme=scheme)
@@ -213,7 +220,7 @@ def main() -> int:
             us_scan, us_fix = parts_cost(mission, traced)
             ms_cal = calibration_cost(mission)
             per_step = (wall - ms_cal * 1e-3 - res.scans * (us_scan + us_fix) * 1e-6) / max(res.steps, 1) * 1e6
-            print(f"{mission.name:<22} {scheme:<6} {res.sim_time_s:7.1f} {cold:7.3f} {wall:7.3f} {rtf:11.0f} "
+            print(f"{label:<22} {scheme:<6} {res.sim_time_s:7.1f} {cold:7.3f} {wall:7.3f} {rtf:11.0f} "
                   f"{res.sim_time_s / cpu:8.0f} "
                   f"{res.steps:6d} {res.scans:6d} {ms_cal:8.2f} {per_step:8.1f} {us_scan:13.1f} {us_fix:11.1f}"
                   f"   {'ok' if res.ok else 'FAILED'}")

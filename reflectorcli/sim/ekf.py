@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from reflectorcli.geometry.angles import wrap_angle
@@ -33,6 +34,91 @@ __all__ = ["EkfNoise", "PoseEKF", "N_STATE"]
 
 N_STATE = 6
 _PI = math.pi
+
+
+# The covariance is a 6 x 6 array updated in place by the compiled kernels below (one call per
+# scan each): in plain Python the same arithmetic on lists cost 15-40 us per scan, and numpy
+# calls (about a microsecond each whatever their size) more. The structure of F and H is
+# written out; rows 3-5 of a propagated covariance are the mirror of its columns 3-5, so P stays
+# exactly symmetric.
+@njit(cache=True, nogil=True)
+def _propagate(P: NDArray[np.float64], e02: float, e12: float, e03: float, e13: float, e23: float, e05: float,
+               e15: float, q_pos: float, q_head: float, q_gyro: float, q_compass: float, q_scale: float) -> None:
+    """``P = F P F^T + Q`` for ``F = I + E`` with E's seven entries (0,2) (1,2) (0,3) (1,3) (2,3)
+    (0,5) (1,5); ``Q`` diagonal (``q_pos`` on x and y)."""
+    a = np.empty((3, 6))
+    for j in range(6):  # A = F P: rows 0..2 change
+        a[0, j] = P[0, j] + e02 * P[2, j] + e03 * P[3, j] + e05 * P[5, j]
+        a[1, j] = P[1, j] + e12 * P[2, j] + e13 * P[3, j] + e15 * P[5, j]
+        a[2, j] = P[2, j] + e23 * P[3, j]
+    for i in range(3):  # A F^T: columns 0..2 change; rows 0..2 by the formula
+        c2, c3, c5 = a[i, 2], a[i, 3], a[i, 5]
+        a[i, 0] += e02 * c2 + e03 * c3 + e05 * c5
+        a[i, 1] += e12 * c2 + e13 * c3 + e15 * c5
+        a[i, 2] = c2 + e23 * c3
+    for i in range(3):
+        for j in range(6):
+            P[i, j] = a[i, j]
+        for j in range(3, 6):  # rows 3..5 by symmetry
+            P[j, i] = a[i, j]
+    P[0, 0] += q_pos
+    P[1, 1] += q_pos
+    P[2, 2] += q_head
+    P[3, 3] += q_gyro
+    P[4, 4] += q_compass
+    P[5, 5] += q_scale
+
+
+@njit(cache=True, nogil=True)
+def _fuse_compass(P: NDArray[np.float64], nu: float, r: float) -> NDArray[np.float64]:
+    """Fuse ``heading + compass_bias`` (innovation ``nu``, variance ``r``); the state change."""
+    ph = np.empty(6)
+    for j in range(6):
+        ph[j] = P[2, j] + P[4, j]
+    s = ph[2] + ph[4] + r
+    g = nu / s
+    dx = np.empty(6)
+    for i in range(6):
+        dx[i] = ph[i] * g
+        ki = ph[i] / s
+        for j in range(6):
+            P[i, j] -= ki * ph[j]
+    return dx
+
+
+@njit(cache=True, nogil=True)
+def _fuse_pose(P: NDArray[np.float64], n0: float, n1: float, n2: float, i00: float, i01: float, i02: float,
+               i11: float, i12: float, i22: float) -> NDArray[np.float64]:
+    """Fuse a pose fix (``H = [I3 0]``, innovation ``n``, ``S^-1`` upper triangle ``i``); the state
+    change. ``K = P H^T S^-1``, ``P -= K H P``."""
+    k = np.empty((6, 3))
+    dx = np.empty(6)
+    for i in range(6):
+        h0, h1, h2 = P[0, i], P[1, i], P[2, i]
+        k0 = h0 * i00 + h1 * i01 + h2 * i02
+        k1 = h0 * i01 + h1 * i11 + h2 * i12
+        k2 = h0 * i02 + h1 * i12 + h2 * i22
+        k[i, 0], k[i, 1], k[i, 2] = k0, k1, k2
+        dx[i] = k0 * n0 + k1 * n1 + k2 * n2
+    top = P[:3].copy()
+    for i in range(6):
+        for j in range(6):
+            P[i, j] -= k[i, 0] * top[0, j] + k[i, 1] * top[1, j] + k[i, 2] * top[2, j]
+    return dx
+
+
+@njit(cache=True, nogil=True)
+def _fuse_scalar(P: NDArray[np.float64], kk: int, nu: float, r: float) -> NDArray[np.float64]:
+    """Fuse a measurement of state ``kk`` alone (innovation ``nu``, variance ``r``); the state change."""
+    ph = P[:, kk].copy()
+    s = ph[kk] + r
+    dx = np.empty(6)
+    for i in range(6):
+        dx[i] = ph[i] * nu / s
+        pi = ph[i] / s
+        for j in range(6):
+            P[i, j] -= pi * ph[j]
+    return dx
 
 
 
@@ -79,8 +165,8 @@ class PoseEKF:
         self.dt = dt
         diag = [pose_std[0] ** 2, pose_std[0] ** 2, pose_std[1] ** 2, gyro_bias_std**2, compass_bias_std**2,
                 scale_std**2]
-        #: the covariance, a list of six rows of plain floats (see :meth:`cycle`)
-        self.P: list[list[float]] = [[diag[i] if i == j else 0.0 for j in range(6)] for i in range(6)]
+        #: the covariance (6 x 6), updated in place by the compiled kernels
+        self.P: NDArray[np.float64] = np.diag(diag)
         self.estimate_scale = scale_std > 0
         #: the last bias-corrected gyro rate (what the drive's yaw-rate loop reads)
         self.rate = 0.0
@@ -128,61 +214,31 @@ class PoseEKF:
         self._cn += 1
 
     # ------------------------------------------------------------------ once per scan
-    # Plain floats on purpose: for a 6 x 6 covariance at 10 Hz, each numpy call (about a
-    # microsecond whatever its size) costs more than the arithmetic; the covariance is a list of
-    # rows and the structure of F and H is written out (cycle, innovation and fusion: 41 us per scan
-    # with numpy, 18 us so, measured with timeit).
     def cycle(self) -> None:
         """Propagate the covariance over the steps since the last cycle and fuse their compass."""
         n = self.noise
         P = self.P
         if self._t > 0.0:
             s = self.scale if self.scale != 0.0 else 1.0
-            e02, e12, e03, e13, e23 = -self._dy, self._dx, self._gx, self._gy, -self._t
-            e05, e15 = self._dx / s, self._dy / s
-            r0, r1, r2, r3, r4, r5 = P
-            # A = F P: rows 0..2 change, each from the original rows
-            a0 = [x0 + e02 * x2 + e03 * x3 + e05 * x5 for x0, x2, x3, x5 in zip(r0, r2, r3, r5)]
-            a1 = [x1 + e12 * x2 + e13 * x3 + e15 * x5 for x1, x2, x3, x5 in zip(r1, r2, r3, r5)]
-            a2 = [x2 + e23 * x3 for x2, x3 in zip(r2, r3)]
-            # P' = A F^T: columns 0..2 change; rows 0..2 by the formula, rows 3..5 by symmetry
-            for r in (a0, a1, a2):
-                c2, c3, c5 = r[2], r[3], r[5]
-                r[0] += e02 * c2 + e03 * c3 + e05 * c5
-                r[1] += e12 * c2 + e13 * c3 + e15 * c5
-                r[2] = c2 + e23 * c3
-            rows = [a0, a1, a2, [a0[3], a1[3], a2[3], r3[3], r3[4], r3[5]],
-                    [a0[4], a1[4], a2[4], r4[3], r4[4], r4[5]], [a0[5], a1[5], a2[5], r5[3], r5[4], r5[5]]]
             d, t = self._d, self._t
-            q_pos = n.q_position * d + n.odometer**2 * self._odo2
-            rows[0][0] += q_pos
-            rows[1][1] += q_pos
-            rows[2][2] += n.gyro**2 * self.dt * t + n.q_heading * d
-            rows[3][3] += n.q_gyro_bias * t
-            rows[4][4] += n.q_compass_bias * t
-            if self.estimate_scale:
-                rows[5][5] += n.q_scale * d
-            self.P = P = rows
+            _propagate(P, -self._dy, self._dx, self._gx, self._gy, -t, self._dx / s, self._dy / s,
+                       n.q_position * d + n.odometer**2 * self._odo2, n.gyro**2 * self.dt * t + n.q_heading * d,
+                       n.q_gyro_bias * t, n.q_compass_bias * t, n.q_scale * d if self.estimate_scale else 0.0)
         if self._cn:
             # the compass measures heading + compass bias: H = e_heading + e_compass_bias
             nu = self._csum / self._cn - self.compass_bias
-            r_c = n.compass**2 / self._cn + n.compass_floor
-            p2, p4 = P[2], P[4]
-            ph = [p2[j] + p4[j] for j in range(6)]
-            s_ = ph[2] + ph[4] + r_c
-            g = nu / s_
-            self._apply([v * g for v in ph])
-            self.P = [[a - ki * b for a, b in zip(row, ph)] for ki, row in zip([v / s_ for v in ph], P)]
+            self._apply(_fuse_compass(P, nu, n.compass**2 / self._cn + n.compass_floor))
         self._clear()
 
-    def _apply(self, dxs: list[float]) -> None:
-        self.x += dxs[0]
-        self.y += dxs[1]
-        self.heading = wrap_angle(self.heading + dxs[2])
-        self.gyro_bias += dxs[3]
-        self.compass_bias += dxs[4]
+    def _apply(self, dxs: NDArray[np.float64]) -> None:
+        d0, d1, d2, d3, d4, d5 = dxs.tolist()
+        self.x += d0
+        self.y += d1
+        self.heading = wrap_angle(self.heading + d2)
+        self.gyro_bias += d3
+        self.compass_bias += d4
         if self.estimate_scale:
-            self.scale += dxs[5]
+            self.scale += d5
 
     def innovation(self, fix: tuple[float, float, float], cov: tuple[float, ...]) -> float:
         """Squared Mahalanobis distance of a reference-point fix's position innovation; ``cov`` is
@@ -191,9 +247,9 @@ class PoseEKF:
         n = self.noise
         fm, fr = n.fix_floor_m**2, n.fix_floor_rad**2
         nu = (fix[0] - self.x, fix[1] - self.y, wrap_angle(fix[2] - self.heading))
-        p0, p1, p2 = self.P[0], self.P[1], self.P[2]
-        s00, s01, s02 = p0[0] + cov[0] + fm, p0[1] + cov[1], p0[2] + cov[2]
-        s11, s12, s22 = p1[1] + cov[3] + fm, p1[2] + cov[4], p2[2] + cov[5] + fr
+        p00, p01, p02, _, _, _, _, p11, p12, _, _, _, _, _, p22 = self.P.ravel()[:15].tolist()
+        s00, s01, s02 = p00 + cov[0] + fm, p01 + cov[1], p02 + cov[2]
+        s11, s12, s22 = p11 + cov[3] + fm, p12 + cov[4], p22 + cov[5] + fr
         # S^-1 by cofactors (S symmetric positive definite)
         c00 = s11 * s22 - s12 * s12
         c01 = s02 * s12 - s01 * s22
@@ -219,14 +275,7 @@ class PoseEKF:
             return
         (n0, n1, n2), (i00, i01, i02, i11, i12, i22) = self._pending
         self._pending = None
-        P = self.P
-        # K = P H^T S^-1 with H = [I3 0]: the first three columns of P times S^-1
-        q = list(zip(P[0], P[1], P[2]))  # the columns of P's first three rows = P's first three columns
-        K = [(h0 * i00 + h1 * i01 + h2 * i02, h0 * i01 + h1 * i11 + h2 * i12, h0 * i02 + h1 * i12 + h2 * i22)
-             for h0, h1, h2 in q]
-        self._apply([k0 * n0 + k1 * n1 + k2 * n2 for k0, k1, k2 in K])
-        # P -= K H P = K (first three rows of P)
-        self.P = [[a - (k0 * b0 + k1 * b1 + k2 * b2) for a, (b0, b1, b2) in zip(row, q)] for (k0, k1, k2), row in zip(K, P)]
+        self._apply(_fuse_pose(self.P, n0, n1, n2, i00, i01, i02, i11, i12, i22))
 
     def reset(self, fix: tuple[float, float, float], cov: tuple[float, ...]) -> None:
         """Take a fix as the pose (a recalibration): the pose's covariance is the fix's, its
@@ -235,15 +284,11 @@ class PoseEKF:
         self.x, self.y, self.heading = fix
         self._pending = None
         P = self.P
-        for i in range(6):
-            for j in range(6):
-                if i < 3 or j < 3:
-                    P[i][j] = 0.0
+        P[:3, :] = 0.0
+        P[:, :3] = 0.0
         xx, xy, xh, yy, yh, hh = (float(v) for v in cov)
         fm = n.fix_floor_m**2
-        P[0][:3] = [xx + fm, xy, xh]
-        P[1][:3] = [xy, yy + fm, yh]
-        P[2][:3] = [xh, yh, hh + n.fix_floor_rad**2]
+        P[:3, :3] = [[xx + fm, xy, xh], [xy, yy + fm, yh], [xh, yh, hh + n.fix_floor_rad**2]]
 
     def stationary(self, gyro_mean: float, gyro_var: float, compass_mean: float, compass_var: float,
                    heading: tuple[float, float]) -> None:
@@ -255,16 +300,12 @@ class PoseEKF:
 
     def _scalar(self, k: int, nu: float, r: float) -> None:
         """Fuse a measurement of state ``k`` alone (innovation ``nu``, variance ``r``)."""
-        P = self.P
-        ph = [P[i][k] for i in range(6)]
-        s = ph[k] + r
-        self._apply([v * nu / s for v in ph])
-        self.P = [[a - (pi / s) * b for a, b in zip(row, ph)] for pi, row in zip(ph, P)]
+        self._apply(_fuse_scalar(self.P, k, nu, r))
 
     @property
     def covariance(self) -> NDArray[np.float64]:
         """The covariance as a 6 x 6 array (a copy)."""
-        return np.array(self.P)
+        return self.P.copy()
 
     def std(self) -> NDArray[np.float64]:
-        return np.sqrt(np.maximum(np.diag(np.array(self.P)), 0.0))
+        return np.sqrt(np.maximum(np.diag(self.P), 0.0))

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from reflectorcli.geometry.angles import wrap_angle
 from reflectorcli.localize.localizer import Fix, Localizer
@@ -209,6 +210,10 @@ class TrackingLocalizer:
         self.fast = 0
         self.full_calls = 0
         self._grid = grid if grid is not None and grid.gate2 == self.gate**2 else _GateGrid(self.xy, self.gate)
+        # the compiled fit's output buffers (read out as plain floats and lists every fix)
+        self._out = np.empty(11)
+        self._det = np.empty(self.k, dtype=np.int64)
+        self._refl = np.empty(self.k, dtype=np.int64)
 
     def fresh(self) -> TrackingLocalizer:
         """The same localizer with its counters at zero (the gate grid is shared, not rebuilt)."""
@@ -226,107 +231,125 @@ class TrackingLocalizer:
         return fix
 
     def _fast(self, prior: tuple[float, float, float], r: np.ndarray, b: np.ndarray) -> TrackFix | None:
-        # Plain floats on purpose: for a dozen detections a scalar loop beats two dozen numpy
-        # calls, each of which costs about a microsecond whatever its size.
         n = len(r)
         if n < 3:
             return None
-        if n > self.k:
-            sel = np.argpartition(r, self.k - 1)[: self.k]
-            rl, bl, pos = r[sel].tolist(), b[sel].tolist(), sel.tolist()
-        else:
-            rl, bl, pos = r.tolist(), b.tolist(), list(range(n))
-        slot0, slot1, xs, ys, gx0, gy0, inv, nx, ny, gate2, two = self._grid.packed
-        x0, y0, h0 = prior
-        ch, sh = math.cos(h0), math.sin(h0)
-        sr2, sb2 = self.sr2, self.sb2
-        cos, sin = math.cos, math.sin
-        W = Spx = Spy = Sqx = Sqy = Sxx = Syy = Sxy = Syx = Srr = 0.0
-        used: list[tuple[float, float, float, float, float]] = []
-        det: list[int] = []
-        refl: list[int] = []
-        det_append, refl_append = det.append, refl.append
-        for rr, bb, p in zip(rl, bl, pos):
-            px = rr * cos(bb)
-            py = rr * sin(bb)
-            mx = x0 + ch * px - sh * py
-            my = y0 + sh * px + ch * py
-            ix = (mx - gx0) * inv
-            iy = (my - gy0) * inv
-            if not (0.0 <= ix < nx and 0.0 <= iy < ny):
-                continue
-            key = int(ix) * ny + int(iy)
-            c = slot0[key]
-            if c < 0:
-                continue
-            qx = xs[c]
-            qy = ys[c]
-            ddx = qx - mx
-            ddy = qy - my
-            d2 = ddx * ddx + ddy * ddy
-            if two:
-                c1 = slot1[key]
-                if c1 >= 0:
-                    ddx = xs[c1] - mx
-                    ddy = ys[c1] - my
-                    d21 = ddx * ddx + ddy * ddy
-                    if d21 < d2:
-                        c, qx, qy, d2 = c1, xs[c1], ys[c1], d21
-            if d2 > gate2:
-                continue
-            w = 1.0 / (sr2 + sb2 * rr * rr)  # (sb2 * rr) * rr, as before: same bits
-            W += w
-            wpx = w * px
-            wpy = w * py
-            Spx += wpx
-            Spy += wpy
-            Sqx += w * qx
-            Sqy += w * qy
-            Sxx += wpx * qx
-            Syy += wpy * qy
-            Sxy += wpx * qy
-            Syx += wpy * qx
-            Srr += w * rr * rr
-            used.append((px, py, qx, qy, w))
-            det_append(p)
-            refl_append(c)
-        nm = len(used)
+        g = self._grid
+        out, det, refl = self._out, self._det, self._refl
+        nm = _track_fit(r, b, self.k, prior[0], prior[1], prior[2], g.slot0, g.slot1, g.xs_a, g.ys_a, g.x0, g.y0,
+                        1.0 / g.c, g.nx, g.ny, g.gate2, g.two, self.sr2, self.sb2, self.res2, out, det, refl)
         if nm < 3:
             return None
-        if len(set(refl)) < nm:
-            return None  # two detections on one reflector: let the full localizer sort it out
-        pcx, pcy, qcx, qcy = Spx / W, Spy / W, Sqx / W, Sqy / W
-        th = math.atan2((Sxy - W * pcx * qcy) - (Syx - W * pcy * qcx), (Sxx - W * pcx * qcx) + (Syy - W * pcy * qcy))
-        ct, st = math.cos(th), math.sin(th)
-        tx = qcx - (ct * pcx - st * pcy)
-        ty = qcy - (st * pcx + ct * pcy)
-        chi2 = 0.0
-        res2 = self.res2
-        for px, py, qx, qy, w in used:
-            ex = ct * px - st * py + tx - qx
-            ey = st * px + ct * py + ty - qy
-            z = (ex * ex + ey * ey) * w
-            if z > res2:
-                return None  # a detection that does not fit: a false return near a reflector?
-            chi2 += z
-        # information matrix of (tx, ty, theta) for isotropic detection noise of variance 1/w;
-        # sums of the rotated points follow from the sums of the unrotated ones
-        a = -(st * Spx + ct * Spy)
-        c_ = ct * Spx - st * Spy
-        e = Srr
-        det_t = W * (W * e - c_ * c_) - a * a * W
-        if det_t <= 0:
-            return None
-        i00 = (W * e - c_ * c_) / det_t
-        i01 = (a * c_) / det_t
-        i02 = -(a * W) / det_t
-        i11 = (W * e - a * a) / det_t
-        i12 = -(c_ * W) / det_t
-        i22 = (W * W) / det_t
-        tr = i00 + i11
-        lam = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - (i00 * i11 - i01 * i01), 0.0))
-        return TrackFix(tx, ty, wrap_angle(th), (i00, i01, i02, i11, i12, i22),
-                        math.sqrt(max(lam, 0.0)), refl, det, n, chi2)
+        tx, ty, th, i00, i01, i02, i11, i12, i22, lam, chi2 = out.tolist()
+        return TrackFix(tx, ty, wrap_angle(th), (i00, i01, i02, i11, i12, i22), math.sqrt(max(lam, 0.0)),
+                        refl[:nm].tolist(), det[:nm].tolist(), n, chi2)
+
+
+@njit(cache=True, nogil=True)
+def _track_fit(r: np.ndarray, b: np.ndarray, k: int, x0: float, y0: float, h0: float, slot0: np.ndarray,
+               slot1: np.ndarray, xs: np.ndarray, ys: np.ndarray, gx0: float, gy0: float, inv: float, nx: int,
+               ny: int, gate2: float, two: bool, sr2: float, sb2: float, res2: float, out: np.ndarray,
+               det: np.ndarray, refl: np.ndarray) -> int:
+    """The fast fix of :class:`TrackingLocalizer`, compiled: on the nearest ``k`` detections,
+    each matched to the reflector within the gate of where the prior puts it (the gate grid's
+    slots), a closed-form weighted rigid fit (2-D Procrustes) and its information matrix.
+
+    Writes ``out = (tx, ty, theta, cov upper triangle (6), largest position eigenvalue, chi2)``
+    and the matched detections and reflectors into ``det``, ``refl``; returns how many matched,
+    or 0 when the simple answer could be wrong (fewer than three, two detections on one
+    reflector, a residual beyond ``res2``, a singular fit): the full localizer then decides.
+    """
+    n = r.shape[0]
+    sel = np.argsort(r, kind="mergesort")[:k] if n > k else np.arange(n)
+    ch, sh = math.cos(h0), math.sin(h0)
+    W = Spx = Spy = Sqx = Sqy = Sxx = Syy = Sxy = Syx = Srr = 0.0
+    used = np.empty((sel.shape[0], 5))
+    nm = 0
+    for p in sel:
+        rr = r[p]
+        bb = b[p]
+        px = rr * math.cos(bb)
+        py = rr * math.sin(bb)
+        mx = x0 + ch * px - sh * py
+        my = y0 + sh * px + ch * py
+        ix = (mx - gx0) * inv
+        iy = (my - gy0) * inv
+        if not (0.0 <= ix < nx and 0.0 <= iy < ny):
+            continue
+        key = int(ix) * ny + int(iy)
+        c = slot0[key]
+        if c < 0:
+            continue
+        qx = xs[c]
+        qy = ys[c]
+        ddx = qx - mx
+        ddy = qy - my
+        d2 = ddx * ddx + ddy * ddy
+        if two:
+            c1 = slot1[key]
+            if c1 >= 0:
+                ddx = xs[c1] - mx
+                ddy = ys[c1] - my
+                d21 = ddx * ddx + ddy * ddy
+                if d21 < d2:
+                    c, qx, qy, d2 = c1, xs[c1], ys[c1], d21
+        if d2 > gate2:
+            continue
+        for t in range(nm):
+            if refl[t] == c:
+                return 0  # two detections on one reflector: let the full localizer sort it out
+        w = 1.0 / (sr2 + sb2 * rr * rr)
+        W += w
+        wpx = w * px
+        wpy = w * py
+        Spx += wpx
+        Spy += wpy
+        Sqx += w * qx
+        Sqy += w * qy
+        Sxx += wpx * qx
+        Syy += wpy * qy
+        Sxy += wpx * qy
+        Syx += wpy * qx
+        Srr += w * rr * rr
+        used[nm, 0], used[nm, 1], used[nm, 2], used[nm, 3], used[nm, 4] = px, py, qx, qy, w
+        det[nm] = p
+        refl[nm] = c
+        nm += 1
+    if nm < 3:
+        return 0
+    pcx, pcy, qcx, qcy = Spx / W, Spy / W, Sqx / W, Sqy / W
+    th = math.atan2((Sxy - W * pcx * qcy) - (Syx - W * pcy * qcx), (Sxx - W * pcx * qcx) + (Syy - W * pcy * qcy))
+    ct, st = math.cos(th), math.sin(th)
+    tx = qcx - (ct * pcx - st * pcy)
+    ty = qcy - (st * pcx + ct * pcy)
+    chi2 = 0.0
+    for t in range(nm):
+        px, py, qx, qy, w = used[t, 0], used[t, 1], used[t, 2], used[t, 3], used[t, 4]
+        ex = ct * px - st * py + tx - qx
+        ey = st * px + ct * py + ty - qy
+        z = (ex * ex + ey * ey) * w
+        if z > res2:
+            return 0  # a detection that does not fit: a false return near a reflector?
+        chi2 += z
+    # information matrix of (tx, ty, theta) for isotropic detection noise of variance 1/w;
+    # sums of the rotated points follow from the sums of the unrotated ones
+    a = -(st * Spx + ct * Spy)
+    c_ = ct * Spx - st * Spy
+    e = Srr
+    det_t = W * (W * e - c_ * c_) - a * a * W
+    if det_t <= 0:
+        return 0
+    i00 = (W * e - c_ * c_) / det_t
+    i01 = (a * c_) / det_t
+    i02 = -(a * W) / det_t
+    i11 = (W * e - a * a) / det_t
+    i12 = -(c_ * W) / det_t
+    i22 = (W * W) / det_t
+    tr = i00 + i11
+    lam = 0.5 * tr + math.sqrt(max(0.25 * tr * tr - (i00 * i11 - i01 * i01), 0.0))
+    out[0], out[1], out[2], out[3], out[4], out[5] = tx, ty, th, i00, i01, i02
+    out[6], out[7], out[8], out[9], out[10] = i11, i12, i22, lam, chi2
+    return nm
 
 
 class TrackFix:
@@ -433,14 +456,9 @@ class _GateGrid:
             return
         self.two = bool((slot1 >= 0).any())
         self.slot0, self.slot1, self.xy = slot0, slot1, xy
-        # Python lists for the scalar loop (indexing a list is ten times faster than an array)
-        self.slot0_l = slot0.tolist()
-        self.slot1_l = slot1.tolist() if self.two else []
-        self.xs = xy[:, 0].tolist()
-        self.ys = xy[:, 1].tolist()
-        #: what the fast fix reads, in one tuple (one attribute lookup per scan)
-        self.packed = (self.slot0_l, self.slot1_l, self.xs, self.ys, self.x0, self.y0, 1.0 / c, nx, ny,
-                       self.gate2, self.two)
+        #: the coordinates as contiguous columns (what the compiled fit reads)
+        self.xs_a = np.ascontiguousarray(xy[:, 0])
+        self.ys_a = np.ascontiguousarray(xy[:, 1])
 
     def match(self, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
         """Index of the reflector within the gate of each point, or -1."""

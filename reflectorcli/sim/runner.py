@@ -69,6 +69,8 @@ class _Parts:
     tracker: TrackingLocalizer
     #: what the lidar sees (the plan unless the mission has a ``world:`` section)
     world: World | None = None
+    #: ``world.plan_index`` as a list (scoring reads it every scan)
+    plan_list: list[int] | None = None
 
 
 def sim_parts(mission: Mission, seed: int | None = None) -> _Parts:
@@ -98,7 +100,7 @@ def sim_parts(mission: Mission, seed: int | None = None) -> _Parts:
         localizer = cache.get("localizer")
         if localizer is None:
             localizer = cache["localizer"] = Localizer.from_layout(mission.layout, lid)
-        parts = _Parts(lidar, localizer, TrackingLocalizer(localizer), world)
+        parts = _Parts(lidar, localizer, TrackingLocalizer(localizer), world, world.plan_index.tolist())
         for k in [k for k in cache if isinstance(k, tuple) and k[0] == "parts"]:
             del cache[k]  # one lidar setting at a time: tuning sweeps would pile them up
         cache[key] = parts
@@ -159,7 +161,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                               max_fix_std=ls.max_fix_std_m, mount_x=mx, gate_chi2=ls.mismatch_gate_chi2)
     scans = ScanHandler(parts.lidar, parts.localizer, parts.tracker.fresh(), handler, mount_x=mx,
                         noise=scan_noise, uniform=scan_uniform, record=record_trace, paper=ls.fix == "paper")
-    scans.truth_plan = parts.world.plan_index if parts.world is not None else None  # wrong associations
+    scans.truth_plan = parts.plan_list  # wrong associations
     t = 0.0
     calibrations: list[tuple[int, str, str, Calibration, float]] = []  # job, node, mode, result, speed
     if spec.start.case == "return_path":

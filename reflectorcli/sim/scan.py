@@ -176,7 +176,8 @@ class ScanHandler:
         #: the return path's calibration on the move, while it runs
         self.moving: MovingCalibration | None = None
         #: the plan's index of each world reflector (the lidar's truth), for wrong associations
-        self.truth_plan: np.ndarray | None = None
+        #: the world's plan index (world reflector -> plan reflector, -1 none) as a list, for scoring
+        self.truth_plan: list[int] | None = None
 
     @property
     def slow(self) -> bool:
@@ -271,18 +272,21 @@ class ScanHandler:
         lc.false_rejected += n_false - used_false
 
 
-def wrong_association(truth: np.ndarray, fix: Any, plan_index: np.ndarray) -> bool:
+def wrong_association(truth: np.ndarray, fix: Any, plan_index: np.ndarray | list[int]) -> bool:
     """Whether ``fix`` used a detection for a reflector other than the one that made it
-    (``truth``: world index per detection, -1 false; ``plan_index``: world -> plan, -1 none)."""
+    (``truth``: world index per detection, -1 false; ``plan_index``: world -> plan, -1 none, an
+    array or, cheaper per scan, a list)."""
     if type(fix) is TrackFix:
-        pairs = zip(fix.detections, fix.reflectors)
+        pairs: Any = zip(fix.detections, fix.reflectors)
     else:
         assoc = np.asarray(fix.assoc)
         pairs = ((int(d), int(assoc[d])) for d in np.flatnonzero(assoc >= 0)) if len(assoc) == len(truth) else iter(())
-    n = len(plan_index)
+    plan = plan_index if type(plan_index) is list else np.asarray(plan_index).tolist()
+    world = truth.tolist()  # plain ints: a dozen lookups per scan
+    n = len(plan)
     for det, refl in pairs:
-        w = int(truth[det])
-        if w < 0 or w >= n or int(plan_index[w]) != refl:
+        w = world[det]
+        if w < 0 or w >= n or plan[w] != refl:
             return True
     return False
 

@@ -37,11 +37,16 @@ import shapely
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from reflectorcli.geometry.visibility import NEARER_TOL, LidarRule, pairs_near, resolve_echoes
+from reflectorcli.geometry.visibility import NEARER_TOL, LidarRule, pairs_near
+
+from .lidar_kernel import returns, scan_rule
 
 __all__ = ["Pool", "StepSensors", "convex_pieces", "segments_blocked", "rects_blocked", "Zone", "Lidar", "Scan"]
 
 _EPS_T = 1e-9
+_NO_I = np.zeros(0, dtype=np.int64)
+_NO_F = np.zeros(0)
+_NO_PLANES = np.zeros((0, 4, 3))
 
 
 class Pool:
@@ -252,34 +257,15 @@ class Scan(NamedTuple):
     clean: NDArray[np.bool_] | None = None
 
 
-#: a cell's sub-cells are this many times smaller (each way)
+#: a cell's sub-cells (for the pairs of rule 5) are this many times smaller (each way)
 _SUB = 4
-#: a sub-cell is sorted out on this scan from inside it: one run passes most sub-cells in a scan or
-#: two (sorting them out would cost more than it saves), repeated runs (batch, tune) and stops pay
-_REFINE_AT = 6
-
-
-class _Sub:
-    """A sub-cell of a :class:`_Cell`: its uncertain pairs sorted out for the smaller square."""
-
-    __slots__ = ("hidden", "pairs", "pair_c", "pair_planes")
-
-    def __init__(self, hidden: list[int], pairs: list[tuple[int, tuple[tuple[float, float, float, float], ...]]],
-                 pair_c: NDArray[np.int64], pair_planes: NDArray[np.float64]) -> None:
-        #: candidates hidden from the whole sub-cell
-        self.hidden = hidden
-        #: the pairs that still need a per-ray test (as in :class:`_Cell`)
-        self.pairs = pairs
-        self.pair_c = pair_c
-        self.pair_planes = pair_planes
 
 
 class _Cell:
-    __slots__ = ("cand", "xy", "xs", "ys", "pair_c", "pair_planes", "pair_k", "near", "pairs", "subs", "occ")
+    __slots__ = ("cand", "xy", "xs", "ys", "pair_c", "pair_planes", "near", "occ")
 
     def __init__(self, cand: NDArray[np.int64], xy: NDArray[np.float64], pair_c: NDArray[np.int64],
-                 pair_planes: NDArray[np.float64], near: bool = True,
-                 pair_k: NDArray[np.int64] | None = None) -> None:
+                 pair_planes: NDArray[np.float64], near: bool = True) -> None:
         self.cand = cand
         self.xy = xy
         # 1-D coordinate arrays: boolean selection on them is ten times faster than on (n, 2)
@@ -287,23 +273,10 @@ class _Cell:
         self.ys = np.ascontiguousarray(xy[:, 1])
         self.pair_c = pair_c
         self.pair_planes = pair_planes
-        #: the obstacle piece of each uncertain pair (for sorting them out per sub-cell)
-        self.pair_k = pair_k if pair_k is not None else np.zeros(len(pair_c), dtype=np.int64)
-        #: sub-cell (global sub-cell index) -> :class:`_Sub`, or the scans seen there before it is built
-        self.subs: dict[tuple[int, int], _Sub | int] = {}
         #: sub-cell -> the candidate pairs that may hide one another from somewhere in it (rule 5)
         self.occ: dict[tuple[int, int], tuple[NDArray[np.int64], NDArray[np.int64]]] = {}
         #: some reflector may be closer than the minimum range from somewhere in the cell
         self.near = near
-        #: per uncertain pair, as plain floats for the scalar test: (candidate, ((nx, ny, c, n.q), ...))
-        self.pairs: list[tuple[int, tuple[tuple[float, float, float, float], ...]]] = []
-        if len(pair_c):
-            q = xy[pair_c]
-            nq = pair_planes[:, :, 0] * q[:, 0, None] + pair_planes[:, :, 1] * q[:, 1, None]
-            live = (pair_planes[:, :, 0] != 0.0) | (pair_planes[:, :, 1] != 0.0)
-            rows = np.concatenate([pair_planes, nq[:, :, None]], axis=2).tolist()
-            for ci, planes, keep in zip(pair_c.tolist(), rows, live.tolist()):
-                self.pairs.append((ci, tuple(tuple(pl) for pl, k in zip(planes, keep) if k)))
 
 
 class Lidar:
@@ -334,6 +307,7 @@ class Lidar:
         self.rule = rule if rule is not None else LidarRule(min_range=self.min_range, max_range=self.max_range,
                                                             resolution=float(resolution))
         self.radius = float(diameter) / 2.0
+        self._half_fov = math.pi if self.rule.full_circle else self.rule.fov / 2.0
         # the full-hit rule caps the useful range: diameter >= range * resolution
         self.reach = min(self.max_range, self.rule.reach, diameter / resolution if resolution > 0 else math.inf)
         self.reach2 = self.reach * self.reach
@@ -342,7 +316,6 @@ class Lidar:
         self.range_noise = float(range_noise)
         self.bearing_noise = float(bearing_noise)
         self.miss_prob = float(miss_prob)
-        self._scales: dict[int, NDArray[np.float64]] = {}
         #: truth of k false returns (-1 each), cached per k
         self._neg: dict[int, NDArray[np.int64]] = {}
         self.interference = tuple(z for z in interference if z.rate > 0)
@@ -377,7 +350,7 @@ class Lidar:
                           dtype=np.int64)
         cand.sort()
         pts = self.xy[cand]
-        pair_c, pair_planes, pair_k = empty_i, np.zeros((0, 4, 3)), empty_i
+        pair_c, pair_planes = empty_i, np.zeros((0, 4, 3))
         if len(cand) and len(self.planes):
             # pieces whose box meets the box around the cell and the reflector: the only ones
             # that can cut a ray from inside the cell to that reflector
@@ -402,12 +375,11 @@ class Lidar:
             sel = keep[pc] & ~clear
             pair_c = new_pos[pc[sel]]
             pair_planes = np.ascontiguousarray(self.planes[pk[sel]])
-            pair_k = pk[sel]
             cand = cand[keep]
             pts = pts[keep]
         dc = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) if len(pts) else np.zeros(0)
         near = bool((dc <= self.min_range + c * math.sqrt(0.5) + 1e-9).any())
-        return _Cell(cand, np.ascontiguousarray(pts), pair_c, pair_planes, near, pair_k)
+        return _Cell(cand, np.ascontiguousarray(pts), pair_c, pair_planes, near)
 
     def _classify(self, x0: float, y0: float, c: float, qx: NDArray[np.float64], qy: NDArray[np.float64],
                   pk: NDArray[np.int64]) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
@@ -442,18 +414,6 @@ class Lidar:
             clear[ci[overlaps | inside]] = False
         return hidden_all, clear
 
-    def _refine(self, cell: _Cell, si: int, sj: int) -> _Sub:
-        """The uncertain pairs of ``cell`` sorted out for its sub-cell ``(si, sj)`` (side :attr:`sub`):
-        reflectors hidden from the whole sub-cell, and the pairs that still need a per-ray test."""
-        s = self.sub
-        q = cell.xy[cell.pair_c]
-        hidden_all, clear = self._classify(si * s, sj * s, s, q[:, 0], q[:, 1], cell.pair_k)
-        hidden = np.unique(cell.pair_c[hidden_all])
-        # a pair whose reflector another piece hides already needs no test
-        rest = np.flatnonzero(~hidden_all & ~clear & ~np.isin(cell.pair_c, hidden))
-        return _Sub(hidden.tolist(), [cell.pairs[i] for i in rest.tolist()], cell.pair_c[rest],
-                    np.ascontiguousarray(cell.pair_planes[rest]))
-
     def _lookup(self, x: float, y: float) -> _Cell:
         key = (math.floor(x / self.cell), math.floor(y / self.cell))
         cell = self._cells.get(key)
@@ -462,89 +422,12 @@ class Lidar:
         return cell
 
     def visible(self, x: float, y: float) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
-        """Reflectors visible from the lidar at ``(x, y)``: indices and offsets ``(n, 2)`` (map frame)."""
+        """Reflectors within reach and not hidden by an obstacle from the lidar at ``(x, y)``
+        (rules 1, 3 and 4; no field of view, no rule 5): indices and offsets ``(n, 2)`` (map frame)."""
         cell = self._lookup(x, y)
-        dx, dy, ok = self._in_reach(cell, x, y)
-        self._line_of_sight(cell, x, y, ok)
-        return cell.cand[ok], np.stack([dx[ok], dy[ok]], axis=1)
-
-    def _in_reach(self, cell: _Cell, x: float, y: float
-                  ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
-        dx = cell.xs - x
-        dy = cell.ys - y
-        r2 = dx * dx
-        r2 += dy * dy
-        ok = r2 <= self.reach2
-        if cell.near:  # a reflector can be closer than the minimum range only in some cells
-            ok &= r2 >= self.min2
-        return dx, dy, ok
-
-    def _line_of_sight(self, cell: _Cell, x: float, y: float, ok: NDArray[np.bool_]) -> None:
-        """Clear ``ok`` for the candidates of ``cell`` that an obstacle hides from ``(x, y)``.
-
-        Where the lidar has been a few times, the cell's uncertain pairs are first sorted out for
-        the smaller sub-cell around ``(x, y)`` (cached), which leaves few rays, or none, to test.
-        """
-        if not cell.pairs:
-            return
-        s = self.sub
-        key = (math.floor(x / s), math.floor(y / s))
-        sub = cell.subs.get(key)
-        if type(sub) is not _Sub:
-            seen = (sub or 0) + 1
-            if seen < _REFINE_AT:
-                cell.subs[key] = seen
-                self._rays(cell.pairs, cell.pair_c, cell.pair_planes, cell.xy, x, y, ok)
-                return
-            sub = cell.subs[key] = self._refine(cell, *key)
-        if sub.hidden:
-            ok[sub.hidden] = False
-        if sub.pairs:
-            self._rays(sub.pairs, sub.pair_c, sub.pair_planes, cell.xy, x, y, ok)
-
-    @staticmethod
-    def _rays(pairs: list[tuple[int, tuple[tuple[float, float, float, float], ...]]], pair_c: NDArray[np.int64],
-              pair_planes: NDArray[np.float64], xy: NDArray[np.float64], x: float, y: float,
-              ok: NDArray[np.bool_]) -> None:
-        """The per-ray test of the uncertain ``pairs`` (candidate, its piece) from ``(x, y)``."""
-        if len(pairs) > 24:  # many: one vectorised pass
-            pc = pair_c
-            live = ok[pc]
-            if live.any():
-                pc = pc[live]
-                n = len(pc)
-                q = xy[pc]
-                blocked = segments_blocked(np.full(n, x), np.full(n, y), q[:, 0], q[:, 1], pair_planes[live])
-                ok[pc[blocked]] = False
-            return
-        # few: Cyrus-Beck on plain floats, the ray from the lidar (t = 0) to the reflector (t = 1)
-        live = ok[pair_c].tolist()
-        hidden: list[int] = []
-        for (ci, planes), alive in zip(pairs, live):
-            if not alive:
-                continue
-            t0, t1 = 0.0, 1.0
-            for nx, ny, c, nq in planes:
-                pn = nx * x + ny * y
-                num = c - pn
-                den = nq - pn
-                if -1e-15 < den < 1e-15:
-                    if num <= 1e-12:
-                        t1 = -1.0  # parallel and outside this side: the ray misses the piece
-                        break
-                    continue
-                tt = num / den
-                if den < 0:
-                    if tt > t0:
-                        t0 = tt
-                elif tt < t1:
-                    t1 = tt
-                if t1 - t0 <= _EPS_T:
-                    break
-            if t1 - t0 > _EPS_T and t0 < 1.0 - _EPS_T and t1 > _EPS_T:
-                hidden.append(ci)
-        if hidden:
-            ok[hidden] = False
+        src = returns(cell.xs, cell.ys, x, y, 0.0, self.reach2, self.min2 if cell.near else -1.0, cell.pair_c,
+                      cell.pair_planes, _NO_I, _NO_I, self.radius, math.pi, 0.0, 0.0, 0.0, 0.0)[0]
+        return cell.cand[src], np.stack([cell.xs[src] - x, cell.ys[src] - y], axis=1)
 
     # ------------------------------------------------------------------ readings
     def scan(self, x: float, y: float, heading: float, noise: Pool, uniform: Pool) -> Scan:
@@ -552,130 +435,53 @@ class Lidar:
 
         Returns come in no particular order (true detections first, then false ones); the
         software does not rely on beam order. Bearings are the lidar-frame angles plus noise
-        (within a noise width of [-pi, pi]).
+        (within a noise width of [-pi, pi]). The visibility rule and rule 5's edges are one
+        compiled call (:func:`~reflectorcli.sim.lidar_kernel.scan_rule`) on the cached cell data.
         """
         clean: NDArray[np.bool_] | None = None
         if self.outages and any(z.contains(x, y) for z in self.outages):
-            idx = np.zeros(0, dtype=np.int64)
-            dx = dy = np.zeros(0)
+            idx = _NO_I
+            r = b = _NO_F
             n_vis = 0
         else:
-            # _lookup and _in_reach, inlined (the per-scan path)
             c = self.cell
             key = (math.floor(x / c), math.floor(y / c))
             cell = self._cells.get(key)
             if cell is None:
                 cell = self._cells[key] = self._cell(*key)
-            dx = cell.xs - x
-            dy = cell.ys - y
-            r2 = dx * dx
-            r2 += dy * dy
-            ok = r2 <= self.reach2
-            if cell.near:
-                ok &= r2 >= self.min2
-            if cell.pairs:
-                self._line_of_sight(cell, x, y, ok)
-            hit = self._rule5(cell, x, y, dx, dy, r2, ok, heading)
-            if self.miss_prob > 0:
-                kept = uniform.take(len(ok)) >= self.miss_prob
-            if hit is None:
-                if self.miss_prob > 0:
-                    n_vis = int(np.count_nonzero(ok))
-                    ok &= kept
-                else:
-                    n_vis = -1
-                idx, dx, dy = cell.cand[ok], dx[ok], dy[ok]
-                if n_vis < 0:
-                    n_vis = len(idx)
-            else:
-                # the returns of rule 5's edges: partly hidden ones biased, merged ones averaged
-                src, bearing, rng_, clean = hit
-                n_vis = len(src)
-                if self.miss_prob > 0:
-                    keep = kept[src]
-                    src, bearing, rng_, clean = src[keep], bearing[keep], rng_[keep], clean[keep]
-                idx = cell.cand[src]
-                dx = rng_ * np.cos(bearing)
-                dy = rng_ * np.sin(bearing)
+            s = self.sub
+            skey = (math.floor(x / s), math.floor(y / s))
+            pr = cell.occ.get(skey)
+            if pr is None:
+                pr = cell.occ[skey] = pairs_near((skey[0] + 0.5) * s, (skey[1] + 0.5) * s, s * math.sqrt(0.5),
+                                                 cell.xy, self.radius, self.rule)
+            rule = self.rule
+            nc = len(cell.xs)
+            src, r, b, cl, edges, n_vis = scan_rule(
+                cell.xs, cell.ys, x, y, heading, self.reach2, self.min2 if cell.near else -1.0, cell.pair_c,
+                cell.pair_planes, pr[0], pr[1], self.radius, self._half_fov, rule.beam_width, rule.divergence,
+                rule.resolution, NEARER_TOL, uniform.take(nc) if self.miss_prob > 0 else _NO_F, self.miss_prob,
+                noise.take(2 * nc), self.range_noise, self.bearing_noise)
+            if edges:
+                clean = cl
+            idx = cell.cand[src]
         truth = idx
         if self.interference:
             fx, fy = self._false_returns(x, y, uniform)
             if fx:
-                dx = np.concatenate((dx, fx))
-                dy = np.concatenate((dy, fy))
                 k = len(fx)
+                fdx, fdy = np.asarray(fx), np.asarray(fy)
+                ch, sh = math.cos(heading), math.sin(heading)
+                e = noise.take(2 * k)
+                r = np.concatenate((r, np.hypot(fdx, fdy) + self.range_noise * e[:k]))
+                b = np.concatenate((b, np.arctan2(ch * fdy - sh * fdx, ch * fdx + sh * fdy) + self.bearing_noise * e[k:]))
                 neg = self._neg.get(k)
                 if neg is None:
                     neg = self._neg[k] = np.full(k, -1, dtype=np.int64)
                 truth = np.concatenate((truth, neg))
                 if clean is not None:
                     clean = np.concatenate((clean, np.ones(k, dtype=bool)))
-        m = len(dx)
-        e = noise.take(2 * m) * self._noise_scale(m)
-        ch, sh = math.cos(heading), math.sin(heading)
-        r = np.hypot(dx, dy)
-        r += e[:m]
-        # bearing in the lidar frame: rotate the offsets by -heading (no wrapping needed)
-        b = np.arctan2(ch * dy - sh * dx, ch * dx + sh * dy)
-        b += e[m:]
         return Scan(r, b, truth, n_vis, clean)
-
-    def _rule5(self, cell: _Cell, x: float, y: float, dx: NDArray[np.float64], dy: NDArray[np.float64],
-               r2: NDArray[np.float64], ok: NDArray[np.bool_], heading: float
-               ) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None:
-        """Field of view and rule 5 on this scan's candidates: ``None`` when every visible one
-        returns cleanly (``ok`` then holds them), else the returns ``(candidate, bearing, range,
-        clean)`` in the map frame. Every candidate stands in the way, seen or not (solid).
-
-        Only the pairs that may come within a footprint from somewhere in the lidar's sub-cell
-        are tested (:func:`~reflectorcli.geometry.visibility.pairs_near`, cached per sub-cell):
-        a few per scan, and none in open space.
-        """
-        rule = self.rule
-        if not rule.full_circle and ok.any():
-            rel = np.arctan2(dy, dx) - heading
-            ok &= np.abs((rel + math.pi) % (2 * math.pi) - math.pi) <= rule.fov / 2.0
-        s = self.sub
-        key = (math.floor(x / s), math.floor(y / s))
-        pr = cell.occ.get(key)
-        if pr is None:
-            pr = cell.occ[key] = pairs_near((key[0] + 0.5) * s, (key[1] + 0.5) * s, s * math.sqrt(0.5), cell.xy,
-                                            self.radius, rule)
-        pj, pk = pr
-        if not len(pj):
-            return None
-        live = ok[pj]
-        if not live.any():
-            return None
-        pj, pk = pj[live], pk[live]
-        dj2, dk2 = r2[pj], r2[pk]
-        d = np.sqrt(r2)
-        b = np.arctan2(dy, dx)
-        hw = np.arcsin(np.minimum(self.radius / np.maximum(d, self.radius), 1.0))
-        g = np.abs((b[pj] - b[pk] + math.pi) % (2 * math.pi) - math.pi) - hw[pj] - hw[pk]
-        phi = rule.footprint_angle(np.sqrt(dj2)) if rule.has_footprint else 0.0
-        hit = (g <= phi) & (dk2 <= dj2 + NEARER_TOL)
-        if not hit.any():
-            return None
-        pj, pk, g = pj[hit], pk[hit], g[hit]
-        if not np.any(np.abs(b[pj] - b[pk]) > math.pi):
-            return resolve_echoes(pj, pk, g, b, 0.0, hw, d, ok, rule)
-        # a pair straddles -x: turn the bearings so that the widest gap between the involved
-        # reflectors' bearings is the cut
-        inv = np.unique(np.concatenate([pj, pk]))
-        bi = np.sort(b[inv])
-        gaps = np.diff(bi, append=bi[0] + 2 * math.pi)
-        c = int(np.argmax(gaps))
-        cut = bi[c] + 0.5 * gaps[c]
-        mid = (b - cut) % (2 * math.pi)
-        return resolve_echoes(pj, pk, g, mid, cut, hw, d, ok, rule)
-
-    def _noise_scale(self, m: int) -> NDArray[np.float64]:
-        """``[range_noise] * m + [bearing_noise] * m``, cached per size."""
-        sc = self._scales.get(m)
-        if sc is None:
-            sc = self._scales[m] = np.concatenate([np.full(m, self.range_noise), np.full(m, self.bearing_noise)])
-        return sc
 
     def _false_returns(self, x: float, y: float, uniform: Pool) -> tuple[list[float], list[float]]:
         """Offsets from the lidar of this scan's false returns, x and y apart (few: plain floats)."""

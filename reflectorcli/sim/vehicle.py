@@ -91,9 +91,14 @@ def update(t: float, x: State, u: tuple[float, float], params: VehicleParams) ->
     >>> [round(c, 9) for c in x]       # one metre straight ahead, no error
     [1.0, 0.0, 0.0, 1.0, 0.0]
     """
-    dt, b, vmax, dv_max, wmax, dw_max, rr, rl, bias, lag = params.packed
-    px, py, h, v, w = x
-    vc, wc = u
+    return _advance(x[0], x[1], x[2], x[3], x[4], u[0], u[1], params.packed)[:5]
+
+
+def _advance(px: float, py: float, h: float, v: float, w: float, vc: float, wc: float, packed: tuple[float, ...]
+             ) -> tuple[float, float, float, float, float, float, float]:
+    """:func:`update` on plain floats: the new ``(x, y, heading, v, w)``, the true turn rate (what a
+    gyro measures) and the chord driven."""
+    dt, b, vmax, dv_max, wmax, dw_max, rr, rl, bias, lag = packed
     # speed: clamp the command, then the acceleration
     if vc > vmax:
         vc = vmax
@@ -129,7 +134,7 @@ def update(t: float, x: State, u: tuple[float, float], params: VehicleParams) ->
     else:
         chord = vt * dt * math.sin(0.5 * dh) / (0.5 * dh)
     hm = h + 0.5 * dh
-    return (px + chord * math.cos(hm), py + chord * math.sin(hm), h + dh, v, w)
+    return (px + chord * math.cos(hm), py + chord * math.sin(hm), h + dh, v, w, wt, chord)
 
 
 class Body:
@@ -158,10 +163,8 @@ class Body:
 
     def step(self, t: float, v_cmd: float, w_cmd: float) -> float:
         """Advance one step by :func:`update`; returns the true turn rate (what a gyro measures)."""
-        px, py = self.x, self.y
-        p = self.params
-        self.x, self.y, self.heading, v, w = update(t, (px, py, self.heading, self.v, self.w), (v_cmd, w_cmd), p)
-        self.v, self.w = v, w
+        self.x, self.y, self.heading, self.v, self.w, wt, chord = _advance(
+            self.x, self.y, self.heading, self.v, self.w, v_cmd, w_cmd, self.params.packed)
         # the chord of the step's arc: the distance travelled
-        self.distance += math.hypot(self.x - px, self.y - py)
-        return true_rates(v, w, p)[1]
+        self.distance += chord if chord >= 0.0 else -chord
+        return wt

@@ -2,7 +2,7 @@
 
 Each input kind — maps, layout files, missions, SCANS.json, as-built CSV, CSV lidar logs — is
 taken from the examples (or written by the tool itself), mutated the way hand-edited files are
-(tests/fuzz_mutations.py: deleted and duplicated lines, broken indentation, truncation, swapped
+(tests/support/fuzz_mutations.py: deleted and duplicated lines, broken indentation, truncation, swapped
 lines, wrong, NaN and huge values) and fed to the commands that read it. The outcome must always
 be exit 0, 1 or 2; exit 2 must start with a located ``file:line: path: message`` naming the file
 that was given; never a traceback, never an internal error (exit 3), never a hang.

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from test_mission_errors import case, messages
+from helpers_mission_errors import case, messages
 
 
 def test_unknown_missing_reflector(tmp_path):

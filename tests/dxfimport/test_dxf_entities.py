@@ -6,7 +6,7 @@ import math
 
 import pytest
 import shapely
-from dxfcase import hausdorff_to_circle, import_to, new_doc, obstacles_of, save, with_road
+from helpers_dxf import hausdorff_to_circle, import_to, new_doc, obstacles_of, save, with_road
 
 
 def _one(tmp_path, build, *extra):
@@ -53,7 +53,7 @@ def test_open_polyline_message_names_handle_and_layer(tmp_path):
     msp = doc.modelspace()
     with_road(msp)
     pl = msp.add_lwpolyline([(1, 1), (9, 1), (9, 2)], dxfattribs={"layer": "RACKS"})
-    from dxfcase import run
+    from helpers_dxf import run
     res = run("import-dxf", save(doc, tmp_path), "-o", tmp_path / "m.yaml", "--grid-m", "1")
     assert res.exit_code == 1
     assert f"plan.dxf:handle {pl.dxf.handle}: layer RACKS: LWPOLYLINE {pl.dxf.handle}: an open polyline" in res.stderr

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from dxfcase import EXAMPLE_DXF, new_doc, run, save, with_road
+from helpers_dxf import EXAMPLE_DXF, new_doc, run, save, with_road
 
 
 def _expect_2(res, *words):

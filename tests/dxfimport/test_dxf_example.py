@@ -7,7 +7,7 @@ import subprocess
 import sys
 import time
 
-from dxfcase import EXAMPLE_DXF, MAPS, run
+from helpers_dxf import EXAMPLE_DXF, MAPS, run
 
 from reflectorcli.model.topology import load_map
 

@@ -6,7 +6,7 @@ import tempfile
 from pathlib import Path
 
 import shapely
-from dxfcase import import_to, new_doc, obstacles_of, save
+from helpers_dxf import import_to, new_doc, obstacles_of, save
 from hypothesis import given, settings
 from hypothesis import strategies as st
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from dxfcase import MAPS, run
+from helpers_dxf import MAPS, run
 
 from reflectorcli.model.topology import load_map
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import shapely
-from dxfcase import import_to, new_doc, obstacles_of, run, save, with_road
+from helpers_dxf import import_to, new_doc, obstacles_of, run, save, with_road
 
 from reflectorcli.model.topology import load_map
 
@@ -24,7 +24,7 @@ def test_mm_drawing_is_scaled_to_metres(tmp_path):
     assert res.json()["units"] == "mm" and res.json()["scale_m"] == 0.001
     obs = obstacles_of(out)
     assert obs["shelf-1"][1].equals(shapely.box(1, 1, 9, 2))
-    from dxfcase import hausdorff_to_circle
+    from helpers_dxf import hausdorff_to_circle
     assert hausdorff_to_circle(obs["column-1"][1], 5, -1.2, 0.2) <= 0.01
     assert load_map(out).roads[0].points == ((0, 0), (10, 0))
     assert "Drawing units: mm (1 unit = 0.001 m)" in out.read_text()
@@ -185,7 +185,7 @@ def test_columns_repeated_as_circles_keep_their_shape(tmp_path):
     res, out = import_to(tmp_path, save(doc, tmp_path))
     assert res.exit_code == 0, res.stderr
     assert "repeat: {count: 5, step: [1.7, 0]}" in out.read_text()
-    from dxfcase import hausdorff_to_circle
+    from helpers_dxf import hausdorff_to_circle
     for k in range(5):
         poly = obstacles_of(out)["column-1" + (f".{k}" if k else "")][1]
         assert hausdorff_to_circle(poly, 2 + 1.7 * k, -1.3, 0.25) <= 0.01

@@ -76,7 +76,7 @@ def test_walk_is_monotone_along_each_leg_on_a_straight_road(planned):
 
 def test_ties_are_clear_bounded_references_first_then_earlier_reflectors(planned):
     """Every tie: a clear line (shapely's own interior test) within max_tie; references first."""
-    from test_survey_ties import assert_ties_measurable
+    from helpers_survey import assert_ties_measurable
 
     topo, _, plan = planned
     assert len(plan.refs) >= 2, "every example map has named nodes or references to measure from"

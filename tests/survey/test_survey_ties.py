@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import shapely
 from helpers_cli import MAPS, ROOT, run_cli
-from helpers_survey import read_csv_sheet, read_imk_sheet
+from helpers_survey import assert_ties_measurable, crosses, read_csv_sheet, read_imk_sheet
 
 from reflectorcli.model.topology import load_map
 from reflectorcli.planning.placement import generate_layout
@@ -20,38 +20,6 @@ from reflectorcli.survey.plan import survey_plan
 
 MINI = ROOT / "tests" / "golden" / "survey" / "mini.yaml"
 PAPER = ROOT / "maps" / "paper-1m.yaml"
-
-
-def _crosses(lines, obstacles) -> np.ndarray:
-    """Whether each line meets the interior of an obstacle (touching an edge does not count)."""
-    if not obstacles:
-        return np.zeros(len(lines), dtype=bool)
-    tree = shapely.STRtree(obstacles)
-    li, oi = tree.query(lines, predicate="intersects")
-    hit = shapely.relate_pattern(lines[li], np.asarray(obstacles, dtype=object)[oi], "T********")
-    out = np.zeros(len(lines), dtype=bool)
-    out[li[hit]] = True
-    return out
-
-
-def assert_ties_measurable(topo, plan) -> None:
-    """No tie crosses an obstacle, none is longer than max_tie, each distance is its length."""
-    segs, dist = [], []
-    for row in range(len(plan)):
-        x, y = plan.xy[row]
-        for rp, d in plan.ties(row):
-            segs.append(((rp.x, rp.y), (x, y)))
-            dist.append(d)
-            if rp.kind == "reflector":
-                assert rp.seq - 1 < row, "a reflector tie goes to one mounted earlier"
-    if not segs:
-        return
-    lines = shapely.linestrings(np.array(segs, dtype=float))
-    length = shapely.length(lines)
-    np.testing.assert_allclose(length, dist, atol=1e-9)
-    assert (length <= plan.max_tie + 1e-9).all(), f"a tie of {length.max():.3f} m > {plan.max_tie} m"
-    bad = np.flatnonzero(_crosses(lines, [o.polygon for o in topo.obstacles]))
-    assert not len(bad), f"{len(bad)} ties cross an obstacle, e.g. {segs[bad[0]]}"
 
 
 @pytest.mark.parametrize("path", [*MAPS, MINI], ids=[*(m.stem for m in MAPS), "mini"])
@@ -70,7 +38,7 @@ def test_paper_map_ties_no_longer_cross_the_racks_from_the_stations():
     nearest = np.argsort(d, axis=1, kind="stable")[:, :2]
     lines = shapely.linestrings(np.stack([np.broadcast_to(plan.xy[:, None, :], (len(plan), 2, 2)).reshape(-1, 2),
                                           refs[nearest.ravel()]], axis=1))
-    crossed = _crosses(lines, [o.polygon for o in topo.obstacles])
+    crossed = crosses(lines, [o.polygon for o in topo.obstacles])
     assert crossed.sum() > 50, "the old rule crossed the racks (the reason for this rule)"
     assert_ties_measurable(topo, plan)
     # stations still tie the reflectors of their own aisle; the mid-aisle ones chain along it

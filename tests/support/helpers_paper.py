@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PAPER_MAP = ROOT / "maps" / "paper-1m.yaml"
 
 #: the mechanical errors of issue 13

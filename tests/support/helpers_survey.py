@@ -7,6 +7,9 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import shapely
+
 
 SVG_NS = "{http://www.w3.org/2000/svg}"
 
@@ -121,3 +124,34 @@ def dxf_entity_dump(path: Path) -> str:
         lines.append(f"{kind} {layer} {geo}{xd}")
     return "\n".join(lines) + "\n"
 
+
+def crosses(lines, obstacles) -> np.ndarray:
+    """Whether each line meets the interior of an obstacle (touching an edge does not count)."""
+    if not obstacles:
+        return np.zeros(len(lines), dtype=bool)
+    tree = shapely.STRtree(obstacles)
+    li, oi = tree.query(lines, predicate="intersects")
+    hit = shapely.relate_pattern(lines[li], np.asarray(obstacles, dtype=object)[oi], "T********")
+    out = np.zeros(len(lines), dtype=bool)
+    out[li[hit]] = True
+    return out
+
+
+def assert_ties_measurable(topo, plan) -> None:
+    """No tie crosses an obstacle, none is longer than max_tie, each distance is its length."""
+    segs, dist = [], []
+    for row in range(len(plan)):
+        x, y = plan.xy[row]
+        for rp, d in plan.ties(row):
+            segs.append(((rp.x, rp.y), (x, y)))
+            dist.append(d)
+            if rp.kind == "reflector":
+                assert rp.seq - 1 < row, "a reflector tie goes to one mounted earlier"
+    if not segs:
+        return
+    lines = shapely.linestrings(np.array(segs, dtype=float))
+    length = shapely.length(lines)
+    np.testing.assert_allclose(length, dist, atol=1e-9)
+    assert (length <= plan.max_tie + 1e-9).all(), f"a tie of {length.max():.3f} m > {plan.max_tie} m"
+    bad = np.flatnonzero(crosses(lines, [o.polygon for o in topo.obstacles]))
+    assert not len(bad), f"{len(bad)} ties cross an obstacle, e.g. {segs[bad[0]]}"

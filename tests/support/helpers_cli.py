@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 
 from reflectorcli.cli import app
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 MAPS = sorted((ROOT / "maps").glob("*.yaml"))
 MISSIONS = sorted((ROOT / "missions").glob("*.yaml"))
 SHARED_DATA = ROOT.parent / "shared" / "data"
