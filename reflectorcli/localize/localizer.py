@@ -294,7 +294,8 @@ class Localizer:
     def __init__(self, reflectors_xy: ArrayLike, *, range_std_m: float, bearing_std_rad: float,
                  max_range_m: float = 30.0, ids: Sequence[str] | None = None,
                  prior_position_gate_m: float | None = None, prior_heading_gate_rad: float = math.radians(3.0),
-                 coarse_count: int = 10) -> None:
+                 coarse_count: int = 10, reflector_radius_m: float = 0.0, beam_width_m: float = 0.0,
+                 divergence_rad: float = 0.0, edge_margin_m: float = 0.02) -> None:
         xy = np.ascontiguousarray(np.asarray(reflectors_xy, float).reshape(-1, 2))
         if ids is not None and len(ids) != len(xy):
             raise ValueError(f"{len(ids)} ids for {len(xy)} reflectors")
@@ -318,11 +319,22 @@ class Localizer:
         self.coarse_count = int(coarse_count)
         self._chi2_gate = float(_chdtri(2, _ALPHA))
         self._chi2_table = np.concatenate([[np.inf], _chdtri(np.arange(1, 4097), _ALPHA)])
+        #: the edge filter (rule 5's edges seen in the scan itself; 0: off): a detection within one
+        #: beam footprint (widened by ``edge_margin_m``) in angle of a nearer one is a partly hidden
+        #: reflector's biased centre and is left out of the fine fit
+        self.edge_radius = max(float(reflector_radius_m), 0.0)
+        self.edge_beam = float(beam_width_m) + float(edge_margin_m)
+        self.edge_divergence = float(divergence_rad)
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_layout(cls, layout: Layout, lidar: LidarParams, **kw: Any) -> Localizer:
-        """A localizer over a layout's reflectors with the map's lidar noise and range."""
+    def from_layout(cls, layout: Layout, lidar: LidarParams, *, edge_filter: bool = False, **kw: Any) -> Localizer:
+        """A localizer over a layout's reflectors with the map's lidar noise and range; with
+        ``edge_filter`` the edge filter for the layout's reflector size and the lidar's footprint."""
+        if edge_filter:
+            kw.setdefault("reflector_radius_m", 0.5 * float(layout.diameter))
+            kw.setdefault("beam_width_m", float(getattr(lidar, "beam_width", 0.0)))
+            kw.setdefault("divergence_rad", float(getattr(lidar, "divergence", 0.0)))
         return cls(layout.xy, range_std_m=lidar.range_noise, bearing_std_rad=lidar.bearing_noise,
                    max_range_m=lidar.max_range, ids=layout.ids, **kw)
 
@@ -475,6 +487,8 @@ class Localizer:
         # the pose refined from that, each time gated by the pose's propagated uncertainty
         p = cpose
         sel = valid & live[:, None]
+        if self.edge_radius > 0:
+            sel &= ~self._edges(rng, brg, valid)
         cand = None
         for rounds in ((False,), (False, True, True)):
             pcov = _inv3(H, live)
@@ -594,6 +608,38 @@ class Localizer:
         amb = m & (d1 <= gate)
         idx = np.where(m, np.where(second, c[:, :, 1], c[:, :, 0]), 0)
         return idx, _one_per_reflector(idx, m, d0), amb
+
+    def _edges(self, rng: NDArray[np.float64], brg: NDArray[np.float64], valid: NDArray[np.bool_],
+               window: int = 3) -> NDArray[np.bool_]:
+        """Detections that a nearer one comes within one beam footprint of in angle (rule 5 of
+        the visibility rule, seen in the scan): a reflector partly hidden by a nearer one returns
+        the centre of its visible part, a biased bearing. The neighbours compared are the
+        ``window`` nearest in bearing on each side (the overlapping ones are next to each other).
+        ``(S, N)`` mask."""
+        S, N = rng.shape
+        out = np.zeros((S, N), dtype=bool)
+        nv = valid.sum(1)
+        if N < 2 or not (nv >= 2).any():
+            return out
+        order = np.argsort(np.where(valid, brg, np.inf), axis=1, kind="stable")
+        bs = np.take_along_axis(brg, order, 1)
+        rs = np.take_along_axis(rng, order, 1)
+        vs = np.take_along_axis(valid, order, 1)
+        R = self.edge_radius
+        with np.errstate(divide="ignore", invalid="ignore"):
+            hw = np.arcsin(np.minimum(R / np.maximum(rs, R), 1.0))
+            phi = self.edge_beam / np.maximum(rs, R) + self.edge_divergence
+        pos = np.arange(N)[None, :]
+        nvc = np.maximum(nv, 1)[:, None]
+        rows = np.arange(S)[:, None]
+        hit = np.zeros((S, N), dtype=bool)
+        for off in range(1, min(window, N - 1) + 1):
+            for sgn in (1, -1):
+                k = (pos + sgn * off) % nvc  # circular among the valid ones (they sort first)
+                gap = np.abs(_wrap(bs[rows, k] - bs)) - hw - hw[rows, k]
+                hit |= vs & vs[rows, k] & (k != pos) & (rs[rows, k] < rs) & (gap <= phi)
+        out[rows, order] = hit
+        return out
 
     def _gn_step(self, p: NDArray[np.float64], rng: NDArray[np.float64], brg: NDArray[np.float64],
                  qx: NDArray[np.float64], qy: NDArray[np.float64], used: NDArray[np.bool_],

@@ -590,6 +590,11 @@ class LocalizationSpec(Strict_):
     mismatch_gate_chi2: _bounded(0, 1e6) = 13.8  # type: ignore[valid-type]
     #: estimate the odometer's scale (wheel radius error) beside the biases
     estimate_odometer_scale: Annotated[bool, Strict()] = True
+    #: leave out of the fix the reflectors the sensing rule predicts, from the estimate and the plan,
+    #: to return a biased echo (partly hidden by a nearer one, or merged with a neighbour)
+    edge_guard: Annotated[bool, Strict()] = True
+    #: the prediction's beam footprint is widened by this (metres), for the estimate's own error
+    edge_guard_margin_m: _bounded(0, 1) = 0.02  # type: ignore[valid-type]
 
 
 class OutageSpec(Strict_):

@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numba import njit
@@ -24,8 +25,11 @@ from numba import njit
 from reflectorcli.geometry.angles import wrap_angle
 from reflectorcli.localize.localizer import Fix, Localizer
 
+if TYPE_CHECKING:
+    from .sensors import Lidar
+
 __all__ = ["Calibration", "calibrate", "make_corner_localizer", "FixDecision", "MismatchHandler", "TrackFix",
-           "TrackingLocalizer", "wrap"]
+           "TrackingLocalizer", "EdgeGuard", "wrap"]
 
 
 wrap = wrap_angle  # the package's one wrapping rule (geometry.angles)
@@ -183,6 +187,52 @@ class MismatchHandler:
         return out
 
 
+_NO_I = np.zeros(0, dtype=np.int64)
+_NO_F = np.zeros(0)
+
+
+class EdgeGuard:
+    """The software's prediction of rule 5's edges, from its map and its estimate.
+
+    A real lidar returns a biased centre for a reflector that a nearer one partly hides, and one
+    merged echo for two within a beam footprint of each other (the simulator's lidar does both,
+    :mod:`reflectorcli.sim.lidar_kernel`). The AGV knows its map and, while tracking, its pose to
+    millimetres, so it can predict those edges with the same sensing rule: a match to reflector
+    ``j`` is left out of the fast fix when, seen from the prior pose, a nearer reflector comes
+    within one beam footprint of ``j`` in angle (rule 5: ``j`` partly hidden), or a farther one
+    does without overlapping it (one merged echo), the footprint widened by ``margin`` metres for
+    the estimate's own error. The partners tested are the map's pairs that may meet from the
+    lidar's 0.25 m sub-cell (:func:`~reflectorcli.geometry.visibility.pairs_near`, both ways,
+    cached per sub-cell of the plan ``predictor``'s cells). With fewer than three matches left the
+    scan goes to the full localizer, which refuses rather than guesses.
+    """
+
+    def __init__(self, predictor: Lidar, margin: float) -> None:
+        self.lidar = predictor
+        rule = predictor.rule
+        self.beam_width = rule.beam_width + margin
+        self.divergence = rule.divergence
+        self.radius = predictor.radius
+        self._csr: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def partners(self, x: float, y: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For the lidar at ``(x, y)``: the plan cell's candidates (sorted indices, x, y) and each
+        one's partners as CSR (``indptr``, cell-local ``partners``), cached per sub-cell."""
+        lid = self.lidar
+        s = lid.sub
+        key = (math.floor(x / s), math.floor(y / s))
+        got = self._csr.get(key)
+        if got is None:
+            cell = lid._lookup(x, y)
+            pj, pk = lid._pairs(cell, x, y)
+            n = len(cell.cand)
+            code = np.unique(np.concatenate([pj * n + pk, pk * n + pj]))
+            a, b = code // n, code % n
+            got = self._csr[key] = (cell.cand, cell.xs, cell.ys, np.searchsorted(a, np.arange(n + 1)).astype(np.int64),
+                                    np.ascontiguousarray(b))
+        return got
+
+
 class TrackingLocalizer:
     """Per-scan fixes while tracking, falling back to the full :class:`Localizer` on any doubt.
 
@@ -199,7 +249,7 @@ class TrackingLocalizer:
     """
 
     def __init__(self, full: Localizer, *, k: int = 12, gate_m: float | None = None,
-                 residual_sigma: float = 4.0, grid: _GateGrid | None = None) -> None:
+                 residual_sigma: float = 4.0, grid: _GateGrid | None = None, guard: EdgeGuard | None = None) -> None:
         self.full = full
         self.k = int(k)
         self.gate = float(gate_m) if gate_m is not None else min(0.1, 0.2 * full.spacing)
@@ -209,16 +259,19 @@ class TrackingLocalizer:
         self.xy = full.xy
         self.fast = 0
         self.full_calls = 0
+        #: the edge guard (None: every match may be used), and the matches it left out
+        self.guard = guard
+        self.guarded = 0
         self._grid = grid if grid is not None and grid.gate2 == self.gate**2 else _GateGrid(self.xy, self.gate)
         # the compiled fit's output buffers (read out as plain floats and lists every fix)
-        self._out = np.empty(11)
+        self._out = np.empty(12)
         self._det = np.empty(self.k, dtype=np.int64)
         self._refl = np.empty(self.k, dtype=np.int64)
 
     def fresh(self) -> TrackingLocalizer:
         """The same localizer with its counters at zero (the gate grid is shared, not rebuilt)."""
         return TrackingLocalizer(self.full, k=self.k, gate_m=self.gate, residual_sigma=math.sqrt(self.res2),
-                                 grid=self._grid)
+                                 grid=self._grid, guard=self.guard)
 
     def locate(self, prior: tuple[float, float, float], ranges: np.ndarray, bearings: np.ndarray
                ) -> Fix | TrackFix:
@@ -236,31 +289,104 @@ class TrackingLocalizer:
             return None
         g = self._grid
         out, det, refl = self._out, self._det, self._refl
+        guard = self.guard
+        if guard is not None:
+            cand, cxs, cys, indptr, partners = guard.partners(prior[0], prior[1])
+            bw, dv, rad = guard.beam_width, guard.divergence, guard.radius
+        else:
+            cand, cxs, cys, indptr, partners, bw, dv, rad = _NO_I, _NO_F, _NO_F, _NO_I, _NO_I, 0.0, 0.0, 0.0
         nm = _track_fit(r, b, self.k, prior[0], prior[1], prior[2], g.slot0, g.slot1, g.xs_a, g.ys_a, g.x0, g.y0,
-                        1.0 / g.c, g.nx, g.ny, g.gate2, g.two, self.sr2, self.sb2, self.res2, out, det, refl)
+                        1.0 / g.c, g.nx, g.ny, g.gate2, g.two, self.sr2, self.sb2, self.res2, guard is not None, cand,
+                        cxs, cys, indptr, partners, rad, bw, dv, out, det, refl)
         if nm < 3:
             return None
-        tx, ty, th, i00, i01, i02, i11, i12, i22, lam, chi2 = out.tolist()
+        tx, ty, th, i00, i01, i02, i11, i12, i22, lam, chi2, dropped = out.tolist()
+        self.guarded += int(dropped)
         return TrackFix(tx, ty, wrap_angle(th), (i00, i01, i02, i11, i12, i22), math.sqrt(max(lam, 0.0)),
                         refl[:nm].tolist(), det[:nm].tolist(), n, chi2)
 
 
 @njit(cache=True, nogil=True)
+def _edge_suspect(c: int, x: float, y: float, cand: np.ndarray, cxs: np.ndarray, cys: np.ndarray,
+                  indptr: np.ndarray, partners: np.ndarray, radius: float, beam_width: float,
+                  divergence: float) -> bool:
+    """Whether reflector ``c``'s echo seen from ``(x, y)`` is biased by rule 5's edges: a nearer
+    partner within one footprint (at ``c``'s range) in angle, or a farther one within its own
+    footprint without overlapping ``c`` (a merge). A reflector that is not a candidate of the
+    lidar's cell should not be seen at all: suspect too."""
+    lo, hi = 0, cand.shape[0]
+    while lo < hi:  # cand is sorted
+        mid = (lo + hi) // 2
+        if cand[mid] < c:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo >= cand.shape[0] or cand[lo] != c:
+        return True
+    i = lo
+    ax = cxs[i] - x
+    ay = cys[i] - y
+    dj2 = ax * ax + ay * ay
+    dj = math.sqrt(dj2)
+    if dj <= radius:
+        return True
+    bj = math.atan2(ay, ax)
+    hj = math.asin(radius / dj)
+    phj = beam_width / dj + divergence
+    for t in range(indptr[i], indptr[i + 1]):
+        k = partners[t]
+        kx = cxs[k] - x
+        ky = cys[k] - y
+        dk2 = kx * kx + ky * ky
+        dk = math.sqrt(dk2)
+        if dk <= radius:
+            return True
+        # cheap rejection first: the angle between the two is beyond any bound that could hit
+        # (asin(u) <= 1.6 u for u <= 0.9; beyond that, test exactly)
+        phk = beam_width / dk + divergence
+        u = radius / dk
+        if u <= 0.9:
+            bound = hj + 1.6 * u + max(phj, phk)
+            if bound < 1.5:
+                dot = ax * kx + ay * ky
+                cross = ax * ky - ay * kx
+                if dot <= 0.0 or cross * cross > (math.sin(bound) * dj * dk) ** 2:
+                    continue
+        g = math.atan2(ky, kx) - bj
+        if g >= math.pi:
+            g -= 2.0 * math.pi
+        elif g < -math.pi:
+            g += 2.0 * math.pi
+        g = abs(g) - hj - math.asin(u)
+        if dk2 <= dj2 + 1e-12:  # nearer: hides part of c, or merges with it
+            if g <= phj:
+                return True
+        elif 0.0 <= g <= phk:  # farther, not overlapping: a merge
+            return True
+    return False
+
+
+@njit(cache=True, nogil=True)
 def _track_fit(r: np.ndarray, b: np.ndarray, k: int, x0: float, y0: float, h0: float, slot0: np.ndarray,
                slot1: np.ndarray, xs: np.ndarray, ys: np.ndarray, gx0: float, gy0: float, inv: float, nx: int,
-               ny: int, gate2: float, two: bool, sr2: float, sb2: float, res2: float, out: np.ndarray,
-               det: np.ndarray, refl: np.ndarray) -> int:
+               ny: int, gate2: float, two: bool, sr2: float, sb2: float, res2: float, guard: bool, cand: np.ndarray,
+               cxs: np.ndarray, cys: np.ndarray, indptr: np.ndarray, partners: np.ndarray, radius: float,
+               beam_width: float, divergence: float, out: np.ndarray, det: np.ndarray, refl: np.ndarray) -> int:
     """The fast fix of :class:`TrackingLocalizer`, compiled: on the nearest ``k`` detections,
     each matched to the reflector within the gate of where the prior puts it (the gate grid's
     slots), a closed-form weighted rigid fit (2-D Procrustes) and its information matrix.
 
-    Writes ``out = (tx, ty, theta, cov upper triangle (6), largest position eigenvalue, chi2)``
-    and the matched detections and reflectors into ``det``, ``refl``; returns how many matched,
+    With ``guard``, a match to reflector ``c`` is left out when :func:`_edge_suspect` says its echo
+    is biased (:class:`EdgeGuard`: ``cand``, ``cxs``, ``cys`` the plan cell's candidates, their
+    partners as CSR, the reflectors' ``radius`` and the widened footprint). Writes ``out = (tx, ty, theta, cov upper triangle (6), largest position
+    eigenvalue, chi2, matches left out by the guard)`` and the matched detections and reflectors
+    into ``det``, ``refl``; returns how many matched,
     or 0 when the simple answer could be wrong (fewer than three, two detections on one
     reflector, a residual beyond ``res2``, a singular fit): the full localizer then decides.
     """
     n = r.shape[0]
     sel = np.argsort(r, kind="mergesort")[:k] if n > k else np.arange(n)
+    out[11] = 0.0
     ch, sh = math.cos(h0), math.sin(h0)
     W = Spx = Spy = Sqx = Sqy = Sxx = Syy = Sxy = Syx = Srr = 0.0
     used = np.empty((sel.shape[0], 5))
@@ -294,6 +420,9 @@ def _track_fit(r: np.ndarray, b: np.ndarray, k: int, x0: float, y0: float, h0: f
                 if d21 < d2:
                     c, qx, qy, d2 = c1, xs[c1], ys[c1], d21
         if d2 > gate2:
+            continue
+        if guard and _edge_suspect(c, x0, y0, cand, cxs, cys, indptr, partners, radius, beam_width, divergence):
+            out[11] += 1.0  # a biased echo by the map: left out
             continue
         for t in range(nm):
             if refl[t] == c:

@@ -87,37 +87,94 @@ def _find(label: np.ndarray, i: int) -> int:
     return i
 
 
+#: false returns drawn at most per interference zone and scan (the caller reserves draws for them)
+MAX_FALSE_PER_ZONE = 256
+
+
 @njit(cache=True, nogil=True)
 def scan_rule(xs: np.ndarray, ys: np.ndarray, x: float, y: float, heading: float, reach2: float, min2: float,
               pc: np.ndarray, planes: np.ndarray, pj: np.ndarray, pk: np.ndarray,
               radius: float, half_fov: float, beam_width: float, divergence: float, resolution: float,
-              nearer_tol: float, u_miss: np.ndarray, miss_prob: float, e: np.ndarray, range_noise: float,
-              bearing_noise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, int]:
-    """The readings of one scan: :func:`returns`, less the missed ones, plus noise.
+              nearer_tol: float, u: np.ndarray, ui: int, miss_prob: float, zones: np.ndarray, false_min2: float,
+              false_max2: float, max_range: float, e: np.ndarray, ei: int, range_noise: float,
+              bearing_noise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, int, int]:
+    """The readings of one scan: :func:`returns`, less the missed ones, plus false returns, plus noise.
 
-    ``u_miss``: one uniform draw per candidate (a return is missed when its source's draw is
-    below ``miss_prob``; empty when ``miss_prob`` is 0); ``e``: ``2 * len(xs)`` standard normal
-    draws, ``e[t]`` for the ``t``-th reading's range and ``e[len(xs) + t]`` for its bearing.
-    Returns ``(source, range, bearing, clean, edges, visible)``, ``visible`` the number of returns
-    before misses.
+    Uniform draws come from ``u[ui:]``: first one per return (missed when below ``miss_prob``;
+    none drawn when ``miss_prob`` is 0), then per interference zone within ``max_range`` of the
+    lidar (``zones`` rows ``x0, y0, x1, y1, rate``) one for its Poisson count of false returns
+    this scan (by inversion, at most :data:`MAX_FALSE_PER_ZONE`) and two per false return for its
+    place, uniform in the zone (kept when its squared range is within ``false_min2..false_max2``).
+    Standard normal draws come from ``e[ei:]``: with ``m`` readings, ``e[ei + t]`` for the
+    ``t``-th reading's range and ``e[ei + m + t]`` for its bearing. The caller reserves enough of
+    both and then takes ``u_used`` uniform and ``2 m`` normal numbers.
+
+    Returns ``(source, range, bearing, clean, edges, visible, u_used)``: ``source`` -1 for a false
+    return (they come last, clean), ``visible`` the number of true returns before misses.
     """
     src, rng, brg, cln, edges = returns(xs, ys, x, y, heading, reach2, min2, pc, planes, pj, pk, radius, half_fov,
                                         beam_width, divergence, resolution, nearer_tol)
     n_vis = src.shape[0]
-    n = xs.shape[0]
+    used = 0
     if miss_prob > 0.0:
         keep = np.empty(n_vis, np.bool_)
         cnt = 0
         for t in range(n_vis):
-            keep[t] = u_miss[src[t]] >= miss_prob
+            keep[t] = u[ui + t] >= miss_prob
             if keep[t]:
                 cnt += 1
+        used = n_vis
         if cnt < n_vis:
             src, rng, brg, cln = src[keep], rng[keep], brg[keep], cln[keep]
-    for t in range(src.shape[0]):
-        rng[t] += range_noise * e[t]
-        brg[t] += bearing_noise * e[n + t]
-    return src, rng, brg, cln, edges, n_vis
+    nz = zones.shape[0]
+    if nz:
+        fr = np.empty(nz * MAX_FALSE_PER_ZONE)
+        fb = np.empty(nz * MAX_FALSE_PER_ZONE)
+        nf = 0
+        for z in range(nz):
+            x0, y0, x1, y1, lam = zones[z, 0], zones[z, 1], zones[z, 2], zones[z, 3], zones[z, 4]
+            gx = max(x0 - x, 0.0, x - x1)
+            gy = max(y0 - y, 0.0, y - y1)
+            if math.sqrt(gx * gx + gy * gy) > max_range:
+                continue
+            # a Poisson count by inversion from one uniform number (small rates, as per scan)
+            q = u[ui + used]
+            used += 1
+            p = math.exp(-lam)
+            k = 0
+            cdf = p
+            while q > cdf and k < MAX_FALSE_PER_ZONE:
+                k += 1
+                p *= lam / k
+                cdf += p
+            for _ in range(k):
+                fx = x0 + (x1 - x0) * u[ui + used] - x
+                fy = y0 + (y1 - y0) * u[ui + used + 1] - y
+                used += 2
+                d2 = fx * fx + fy * fy
+                if false_min2 <= d2 <= false_max2:
+                    fr[nf] = math.sqrt(d2)
+                    fb[nf] = _wrap(math.atan2(fy, fx) - heading)
+                    nf += 1
+        if nf:
+            m0 = src.shape[0]
+            src2 = np.empty(m0 + nf, np.int64)
+            rng2 = np.empty(m0 + nf)
+            brg2 = np.empty(m0 + nf)
+            cln2 = np.ones(m0 + nf, np.bool_)
+            src2[:m0] = src
+            rng2[:m0] = rng
+            brg2[:m0] = brg
+            cln2[:m0] = cln
+            src2[m0:] = -1
+            rng2[m0:] = fr[:nf]
+            brg2[m0:] = fb[:nf]
+            src, rng, brg, cln = src2, rng2, brg2, cln2
+    m = src.shape[0]
+    for t in range(m):
+        rng[t] += range_noise * e[ei + t]
+        brg[t] += bearing_noise * e[ei + m + t]
+    return src, rng, brg, cln, edges, n_vis, used
 
 
 @njit(cache=True, nogil=True)

@@ -300,6 +300,13 @@ class RunResult:
     wrong_associations: int = 0
     #: the world's counts (moved, missing, shiny, ...), None when not simulated
     world: dict[str, Any] | None = None
+    # ---- rule 5's edges: biased returns, the fixes that used one, what the edge guard left out
+    edge_returns: int = 0
+    edge_fixes: int = 0
+    edge_guarded: int = 0
+    edge_guard: bool = True
+    fix_outliers: int = 0
+    fix_max_m: float = math.nan
 
     @property
     def real_time_factor(self) -> float:
@@ -313,7 +320,7 @@ class RunResult:
               trace: Trace | None, limit_corrections: int, pid_saturated: int, wall_time_s: float,
               estimator: Estimate | None = None, calibrations: tuple[CalibrationRecord, ...] = (),
               fix_mode: str = "full", yaw_rate_loop: bool = True,
-              world: dict[str, Any] | None = None) -> RunResult:
+              world: dict[str, Any] | None = None, edge_guarded: int = 0, edge_guard: bool = True) -> RunResult:
         def total(k: str) -> int:
             return int(sum(getattr(c, k) for c in counts))
 
@@ -339,6 +346,9 @@ class RunResult:
             paper_unavailable=total("paper_unavailable"), fixes_gated=total("fixes_gated"), yaw_rate_loop=yaw_rate_loop,
             jobs=tuple(tuple(j) for j in mission.spec.jobs) if mission.spec.jobs is not None else None,
             wrong_associations=total("wrong_associations"), world=world,
+            edge_returns=total("edge_returns"), edge_fixes=total("edge_fixes"), edge_guarded=edge_guarded,
+            edge_guard=edge_guard, fix_outliers=total("fix_outliers"),
+            fix_max_m=math.sqrt(max(c.fix_err_max2 for c in counts)) if fixes else math.nan,
         )
 
     def summary(self) -> dict[str, Any]:
@@ -371,6 +381,10 @@ class RunResult:
                 "paper_unavailable": self.paper_unavailable,
                 "fixes_gated": self.fixes_gated,
                 "wrong_associations": self.wrong_associations,
+                "fix_max_m": _r(self.fix_max_m),
+                "fix_outliers": self.fix_outliers,
+                "edge_returns": {"seen": self.edge_returns, "fixes_using": self.edge_fixes,
+                                 "guard": self.edge_guard, "guarded": self.edge_guarded},
             },
             "final_position_error_m": _r(self.final_position_error_m),
             "world": self.world,

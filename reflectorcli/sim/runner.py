@@ -36,7 +36,7 @@ from ..errors import UsageError
 from .control import RoadController
 from .drive import OpenDrive, YawRateLoop
 from .ekf import EkfNoise, PoseEKF
-from .estimator import Calibration, MismatchHandler, TrackingLocalizer, calibrate, make_corner_localizer
+from .estimator import Calibration, EdgeGuard, MismatchHandler, TrackingLocalizer, calibrate, make_corner_localizer
 from .mission import Mission, Road, time_limit
 from .result import CalibrationRecord, Estimate, LegResult, RunResult, TraceRecorder, leg_figures
 from .scan import MovingCalibration, ScanHandler
@@ -86,7 +86,9 @@ def sim_parts(mission: Mission, seed: int | None = None) -> _Parts:
     outages = [Zone(z.id, *z.rect) for z in spec.disturbance.lidar_outages]
     cache = mission.cache
     world = mission_world(mission, seed)
-    key = ("parts", spec.sensors.miss_prob, tuple(zones), tuple(outages), world.key)
+    ls = spec.localization
+    key = ("parts", spec.sensors.miss_prob, tuple(zones), tuple(outages), world.key, ls.edge_guard,
+           ls.edge_guard_margin_m)
     parts = cache.get(key)
     if parts is None:
         cells = cache.setdefault("visibility_cells", {}) if world.is_plan else {}
@@ -99,8 +101,18 @@ def sim_parts(mission: Mission, seed: int | None = None) -> _Parts:
                       rule=LidarRule.from_lidar(lid))
         localizer = cache.get("localizer")
         if localizer is None:
-            localizer = cache["localizer"] = Localizer.from_layout(mission.layout, lid)
-        parts = _Parts(lidar, localizer, TrackingLocalizer(localizer), world, world.plan_index.tolist())
+            # the AGV's full localizer (the fallback of the tracking fix) with the edge filter
+            localizer = cache["localizer"] = Localizer.from_layout(mission.layout, lid, edge_filter=True)
+        guard = None
+        if ls.edge_guard:
+            # the software's own sensing model: the plan and the mapped obstacles (its cells are
+            # shared across runs and, when the world is the plan, with the lidar's)
+            predictor = Lidar(localizer.xy, diameter=mission.layout.diameter, obstacles=[o.polygon for o in topo.obstacles],
+                              max_range=lid.max_range, min_range=lid.min_range, resolution=lid.resolution,
+                              range_noise=0.0, bearing_noise=0.0, cells=cache.setdefault("visibility_cells", {}),
+                              cell=min(1.0, topo.lattice.spacing), rule=LidarRule.from_lidar(lid))
+            guard = EdgeGuard(predictor, ls.edge_guard_margin_m)
+        parts = _Parts(lidar, localizer, TrackingLocalizer(localizer, guard=guard), world, world.plan_index.tolist())
         for k in [k for k in cache if isinstance(k, tuple) and k[0] == "parts"]:
             del cache[k]  # one lidar setting at a time: tuning sweeps would pile them up
         cache[key] = parts
@@ -311,6 +323,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
         wall_time_s=time.perf_counter() - t_wall, estimator=estimator, calibrations=calib_records,
         fix_mode=ls.fix, yaw_rate_loop=vs.yaw_rate_loop,
         world=parts.world.summary() if parts.world is not None else None,
+        edge_guarded=scans.tracker.guarded, edge_guard=ls.edge_guard,
     )
 
 

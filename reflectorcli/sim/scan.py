@@ -29,7 +29,7 @@ from .sensors import Lidar, Pool
 from .vehicle import Body
 
 __all__ = ["PAPER_EVERY", "NavFix", "MovingCalibration", "ScanOutcome", "ScanHandler", "paper_pose",
-           "paper_nav_fix", "reference_pose", "wrong_association"]
+           "paper_nav_fix", "reference_pose", "wrong_association", "used_biased", "outside_3sigma"]
 
 #: every this many fixed scans, the paper's two-reflector fix is computed beside the full fix
 PAPER_EVERY = 10
@@ -204,6 +204,11 @@ class ScanHandler:
             self._count_false(sc.truth, fix, lc)
         if fix.ok and self.truth_plan is not None and wrong_association(sc.truth, fix, self.truth_plan):
             lc.wrong_associations += 1
+        if sc.clean is not None:
+            biased = sc.clean.size - int(np.count_nonzero(sc.clean))
+            lc.edge_returns += biased
+            if biased and fix.ok and used_biased(sc.clean, fix):
+                lc.edge_fixes += 1
         if fix.ok:
             self._paper_k += 1
             if self._paper_k >= PAPER_EVERY:
@@ -236,7 +241,12 @@ class ScanHandler:
             lc.fixes += 1
             fex = dec.x - body.x
             fey = dec.y - body.y
-            lc.fix_err2 += fex * fex + fey * fey
+            e2 = fex * fex + fey * fey
+            lc.fix_err2 += e2
+            if e2 > lc.fix_err_max2:
+                lc.fix_err_max2 = e2
+            if cov_ref is not None and ref is not None and outside_3sigma(ref[0] - body.x, ref[1] - body.y, cov_ref):
+                lc.fix_outliers += 1
             if action == "blend":
                 if est.heading_nis <= self.gate_nis or abs(est.heading_innovation) <= self.gate_heading:
                     est.fuse()  # the innovation just tested
@@ -289,6 +299,25 @@ def wrong_association(truth: np.ndarray, fix: Any, plan_index: np.ndarray | list
         if w < 0 or w >= n or plan[w] != refl:
             return True
     return False
+
+
+def used_biased(clean: np.ndarray, fix: Any) -> bool:
+    """Whether ``fix`` used a detection the lidar returned biased (``clean`` False: truth)."""
+    if type(fix) is TrackFix:
+        flags = clean.tolist()
+        return any(not flags[d] for d in fix.detections)
+    assoc = np.asarray(fix.assoc)
+    return bool(len(assoc) == len(clean) and np.any((assoc >= 0) & ~clean))
+
+
+def outside_3sigma(ex: float, ey: float, cov: tuple[float, ...]) -> bool:
+    """Whether the position error ``(ex, ey)`` lies outside the 3-sigma (99.7 %, 2 dof: 11.83)
+    ellipse of the covariance ``cov`` (upper triangle ``(xx, xy, xh, yy, yh, hh)``)."""
+    xx, xy, _xh, yy = cov[0], cov[1], cov[2], cov[3]
+    det = xx * yy - xy * xy
+    if det <= 0:
+        return True
+    return (ex * (yy * ex - xy * ey) + ey * (xx * ey - xy * ex)) / det > 11.83
 
 
 def _paper_pair(fix: TrackFix, ranges: np.ndarray, bearings: np.ndarray

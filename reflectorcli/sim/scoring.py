@@ -32,8 +32,9 @@ class LegCounters:
     slowdowns: int = 0
     recalibrations: int = 0
     kalman_rejected: int = 0
-    #: sum of squared errors of the used fixes (reference point, against the truth)
+    #: sum of squared errors of the used fixes (reference point, against the truth), and the largest
     fix_err2: float = 0.0
+    fix_err_max2: float = 0.0
     #: the paper's two-reflector fix beside the full fix (every few fixed scans)
     paper_scans: int = 0
     paper_fixes: int = 0
@@ -45,6 +46,12 @@ class LegCounters:
     fixes_gated: int = 0
     #: scans whose fix used a wrong reflector (truth from the world: reflectorcli.sim.world)
     wrong_associations: int = 0
+    #: biased returns the lidar gave (rule 5's edges: a partly hidden reflector, a merged echo),
+    #: and the fixes that used one
+    edge_returns: int = 0
+    edge_fixes: int = 0
+    #: fixes taken whose error against the truth lies outside their own 3-sigma ellipse (99.7 %)
+    fix_outliers: int = 0
     distance: float = 0.0
     time: float = 0.0
     final_error: float = math.nan

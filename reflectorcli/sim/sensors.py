@@ -39,7 +39,7 @@ from scipy.spatial import cKDTree
 
 from reflectorcli.geometry.visibility import NEARER_TOL, LidarRule, pairs_near
 
-from .lidar_kernel import returns, scan_rule
+from .lidar_kernel import MAX_FALSE_PER_ZONE, returns, scan_rule
 
 __all__ = ["Pool", "StepSensors", "convex_pieces", "segments_blocked", "rects_blocked", "Zone", "Lidar", "Scan"]
 
@@ -73,6 +73,19 @@ class Pool:
         out = self._buf[self._i:self._i + n]
         self._i += n
         return out
+
+    def reserve(self, n: int) -> tuple[NDArray[np.float64], int]:
+        """The buffer and the position of the next number, with at least ``n`` numbers from there
+        (for a compiled caller that takes some of them and then calls :meth:`advance`)."""
+        if self._i + n > len(self._buf):
+            rest = self._buf[self._i:]
+            self._buf = np.concatenate([rest, self._draw(max(self._block, n))])
+            self._i = 0
+        return self._buf, self._i
+
+    def advance(self, n: int) -> None:
+        """Mark ``n`` numbers after :meth:`reserve`'s position as taken."""
+        self._i += n
 
     def one(self) -> float:
         """The next number as a Python float (what ``float(take(1)[0])`` gives, cheaper)."""
@@ -316,9 +329,15 @@ class Lidar:
         self.range_noise = float(range_noise)
         self.bearing_noise = float(bearing_noise)
         self.miss_prob = float(miss_prob)
-        #: truth of k false returns (-1 each), cached per k
-        self._neg: dict[int, NDArray[np.int64]] = {}
         self.interference = tuple(z for z in interference if z.rate > 0)
+        #: the zones for the compiled scan (x0, y0, x1, y1, rate), and the uniform and normal draws to
+        #: reserve for their false returns per scan
+        self._zones = np.array([(z.x0, z.y0, z.x1, z.y1, z.rate) for z in self.interference],
+                               dtype=float).reshape(-1, 5)
+        self._false_cap = len(self.interference) * MAX_FALSE_PER_ZONE
+        self._false_draws = len(self.interference) * (1 + 2 * MAX_FALSE_PER_ZONE)
+        #: what the lidar's view is inside an outage: no candidate
+        self._blind = _Cell(_NO_I, np.zeros((0, 2)), _NO_I, _NO_PLANES, near=False)
         self.outages = tuple(outages)
         self.cell = float(cell)
         self.sub = self.cell / _SUB
@@ -335,7 +354,8 @@ class Lidar:
         ], dtype=bool).reshape(-1)
         self._tree = cKDTree(self.xy) if len(self.xy) else None
         shared = cells if cells is not None else {}
-        key = (self.reach, self.min_range, self.cell, len(self.xy), len(self.planes))
+        key = (self.reach, self.min_range, self.cell, len(self.xy), len(self.planes), self.radius,
+               self.rule.beam_width, self.rule.divergence)
         self._cells: dict[tuple[int, int], _Cell] = shared.setdefault(key, {})
 
     # ------------------------------------------------------------------ visibility
@@ -429,6 +449,17 @@ class Lidar:
                       cell.pair_planes, _NO_I, _NO_I, self.radius, math.pi, 0.0, 0.0, 0.0, 0.0)[0]
         return cell.cand[src], np.stack([cell.xs[src] - x, cell.ys[src] - y], axis=1)
 
+    def _pairs(self, cell: _Cell, x: float, y: float) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """The candidate pairs of ``cell`` that may come within a footprint from the lidar's
+        sub-cell (:func:`~reflectorcli.geometry.visibility.pairs_near`, cached per sub-cell)."""
+        s = self.sub
+        skey = (math.floor(x / s), math.floor(y / s))
+        pr = cell.occ.get(skey)
+        if pr is None:
+            pr = cell.occ[skey] = pairs_near((skey[0] + 0.5) * s, (skey[1] + 0.5) * s, s * math.sqrt(0.5),
+                                             cell.xy, self.radius, self.rule)
+        return pr
+
     # ------------------------------------------------------------------ readings
     def scan(self, x: float, y: float, heading: float, noise: Pool, uniform: Pool) -> Scan:
         """One scan from the lidar pose ``(x, y, heading)``: noisy ranges and bearings, false returns.
@@ -438,86 +469,33 @@ class Lidar:
         (within a noise width of [-pi, pi]). The visibility rule and rule 5's edges are one
         compiled call (:func:`~reflectorcli.sim.lidar_kernel.scan_rule`) on the cached cell data.
         """
-        clean: NDArray[np.bool_] | None = None
         if self.outages and any(z.contains(x, y) for z in self.outages):
-            idx = _NO_I
-            r = b = _NO_F
-            n_vis = 0
+            cell = self._blind  # the lidar sees no reflector; interference still gives false returns
+            pr = (_NO_I, _NO_I)
         else:
             c = self.cell
             key = (math.floor(x / c), math.floor(y / c))
             cell = self._cells.get(key)
             if cell is None:
                 cell = self._cells[key] = self._cell(*key)
-            s = self.sub
-            skey = (math.floor(x / s), math.floor(y / s))
-            pr = cell.occ.get(skey)
-            if pr is None:
-                pr = cell.occ[skey] = pairs_near((skey[0] + 0.5) * s, (skey[1] + 0.5) * s, s * math.sqrt(0.5),
-                                                 cell.xy, self.radius, self.rule)
-            rule = self.rule
-            nc = len(cell.xs)
-            src, r, b, cl, edges, n_vis = scan_rule(
-                cell.xs, cell.ys, x, y, heading, self.reach2, self.min2 if cell.near else -1.0, cell.pair_c,
-                cell.pair_planes, pr[0], pr[1], self.radius, self._half_fov, rule.beam_width, rule.divergence,
-                rule.resolution, NEARER_TOL, uniform.take(nc) if self.miss_prob > 0 else _NO_F, self.miss_prob,
-                noise.take(2 * nc), self.range_noise, self.bearing_noise)
-            if edges:
-                clean = cl
-            idx = cell.cand[src]
-        truth = idx
-        if self.interference:
-            fx, fy = self._false_returns(x, y, uniform)
-            if fx:
-                k = len(fx)
-                fdx, fdy = np.asarray(fx), np.asarray(fy)
-                ch, sh = math.cos(heading), math.sin(heading)
-                e = noise.take(2 * k)
-                r = np.concatenate((r, np.hypot(fdx, fdy) + self.range_noise * e[:k]))
-                b = np.concatenate((b, np.arctan2(ch * fdy - sh * fdx, ch * fdx + sh * fdy) + self.bearing_noise * e[k:]))
-                neg = self._neg.get(k)
-                if neg is None:
-                    neg = self._neg[k] = np.full(k, -1, dtype=np.int64)
-                truth = np.concatenate((truth, neg))
-                if clean is not None:
-                    clean = np.concatenate((clean, np.ones(k, dtype=bool)))
+            pr = self._pairs(cell, x, y)
+        rule = self.rule
+        nc = len(cell.xs)
+        ubuf, ui = uniform.reserve(nc + self._false_draws)
+        ebuf, ei = noise.reserve(2 * (nc + self._false_cap))
+        src, r, b, cl, edges, n_vis, u_used = scan_rule(
+            cell.xs, cell.ys, x, y, heading, self.reach2, self.min2 if cell.near else -1.0, cell.pair_c,
+            cell.pair_planes, pr[0], pr[1], self.radius, self._half_fov, rule.beam_width, rule.divergence,
+            rule.resolution, NEARER_TOL, ubuf, ui, self.miss_prob, self._zones, self.min2, self.max2,
+            self.max_range, ebuf, ei, self.range_noise, self.bearing_noise)
+        uniform.advance(u_used)
+        noise.advance(2 * len(src))
+        clean = cl if edges else None
+        if len(src) and src[-1] < 0:  # false returns (they come last)
+            truth = np.where(src >= 0, cell.cand[np.maximum(src, 0)] if nc else -1, -1)
+        else:
+            truth = cell.cand[src]
         return Scan(r, b, truth, n_vis, clean)
-
-    def _false_returns(self, x: float, y: float, uniform: Pool) -> tuple[list[float], list[float]]:
-        """Offsets from the lidar of this scan's false returns, x and y apart (few: plain floats)."""
-        fx: list[float] = []
-        fy: list[float] = []
-        min2, max2 = self.min2, self.max2
-        for z in self.interference:
-            if z.distance(x, y) > self.max_range:
-                continue
-            k = _poisson(z.rate, uniform)
-            if k:
-                u = uniform.floats(2 * k)
-                for i in range(k):
-                    dx = z.x0 + (z.x1 - z.x0) * u[2 * i] - x
-                    dy = z.y0 + (z.y1 - z.y0) * u[2 * i + 1] - y
-                    r2 = dx * dx + dy * dy
-                    if min2 <= r2 <= max2:
-                        fx.append(dx)
-                        fy.append(dy)
-        return fx, fy
-
-
-def _poisson(lam: float, uniform: Pool) -> int:
-    """A Poisson count by inversion from one uniform number (small rates, as per scan)."""
-    u = uniform.one()
-    p = math.exp(-lam)
-    if u <= p:  # the usual case at per-scan rates: none
-        return 0
-    k = 0
-    cdf = p
-    while u > cdf and k < 1000:
-        k += 1
-        p *= lam / k
-        cdf += p
-    return k
-
 
 def _piece_bounds(obstacles: Sequence[shapely.Polygon]) -> list[tuple[float, float, float, float]]:
     """Bounds of each convex piece, in the order :func:`convex_pieces` makes them."""

@@ -122,7 +122,10 @@ def test_two_reflectors_are_enough(paper):
 
 
 def test_noise_covariance_is_consistent(paper):
-    """The normalised position error follows the covariance the fix reports (mean ~ 2 for 2-D)."""
+    """The normalised position error follows the covariance the fix reports (mean ~ 2 for 2-D).
+
+    simulate_detections returns every reflector in range as a point, overlapping ones too (no
+    rule 5); the edge filter, which would leave those out as biased, is off (from_layout's default)."""
     topo, lay = paper
     loc = Localizer.from_layout(lay, topo.lidar)
     rng = np.random.default_rng(3)
@@ -333,3 +336,35 @@ def test_docstring_examples_run():
     for mod in (localizer, extract):
         res = doctest.testmod(mod, optionflags=doctest.NORMALIZE_WHITESPACE)
         assert res.failed == 0 and res.attempted > 0, mod.__name__
+
+
+def test_edge_filter_leaves_out_a_partly_hidden_pole_and_keeps_the_fix_honest():
+    """Rule 5's edge in a real scan: a pole partly behind a nearer one returns the centre of its
+    visible part (scan_echoes); the edge filter leaves that detection out, the fix stays within
+    3 sigma; without the filter the biased bearing is in the fit."""
+    from reflectorcli.geometry.visibility import LidarRule, scan_echoes
+
+    rng = np.random.default_rng(0)
+    # a row of poles 0.5 m to the left, 1 m apart, and a second row 0.5 m to the right: from the
+    # row's start, the far poles of each row overlap the near ones in angle
+    xy = np.array([(x, s * 0.5) for x in np.arange(1.0, 12.0) for s in (1, -1)] + [(3.0, 3.0), (6.0, -3.0)])
+    radius = 0.04
+    truth = np.array([0.0, 0.0, 0.0])
+    rule = LidarRule(min_range=0.1, max_range=30.0, resolution=math.radians(0.1))
+    e = scan_echoes(xy[:, 0] - truth[0], xy[:, 1] - truth[1], np.zeros(len(xy), np.int8), np.full(len(xy), radius),
+                    np.zeros(len(xy)), np.ones(len(xy), bool), rule)
+    assert (~e.clean).sum() >= 4  # some returns are biased
+    sr, sb = 0.002, math.radians(0.02)
+    r = e.range + rng.normal(0, sr, len(e))
+    b = e.bearing + rng.normal(0, sb, len(e))
+    with_filter = Localizer(xy, range_std_m=sr, bearing_std_rad=sb, reflector_radius_m=radius)
+    without = Localizer(xy, range_std_m=sr, bearing_std_rad=sb)
+    prior = truth + [0.01, -0.01, 0.002]
+    f = with_filter.locate(prior, r, b)
+    assert f.ok, f.reason
+    used = set(np.flatnonzero(f.assoc >= 0).tolist())
+    assert not used & set(np.flatnonzero(~e.clean).tolist())  # no biased detection in the fit
+    err = np.array([f.x - truth[0], f.y - truth[1]])
+    assert float(err @ np.linalg.solve(f.cov[:2, :2], err)) < 11.83  # inside its 3-sigma ellipse
+    g = without.locate(prior, r, b)
+    assert not g.ok or set(np.flatnonzero(g.assoc >= 0).tolist()) & set(np.flatnonzero(~e.clean).tolist())

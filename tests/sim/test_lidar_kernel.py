@@ -68,13 +68,35 @@ def test_two_poles_in_line_the_farther_returns_its_visible_part():
     assert [round(float(b), 4) for b in brg] == [0.0, 0.0275]
 
 
+NO_ZONES = np.zeros((0, 5))
+
+
 def test_misses_and_noise_are_applied_to_the_returns_in_order():
     xs, ys = np.array([2.0, 0.0, -3.0]), np.array([0.0, 2.5, 0.0])
     pj, pk = _all_pairs(3)
-    e = np.array([1.0, 2.0, 3.0, -1.0, -2.0, -3.0])
+    e = np.array([9.0, 1.0, 2.0, -1.0, -2.0, 9.0])
     args = (xs, ys, 0.0, 0.0, 0.0, 100.0, 0.0, NO_I, NO_PLANES, pj, pk, 0.04, math.pi, 0.0, 0.0, math.radians(0.25),
             NEARER_TOL)
-    src, r, b, _c, _edges, n_vis = scan_rule(*args, np.array([0.9, 0.01, 0.9]), 0.05, e, 0.01, 0.001)
-    assert n_vis == 3 and src.tolist() == [0, 2]  # the second is missed (its draw 0.01 < 0.05)
+    u = np.array([7.0, 0.9, 0.01, 0.9])
+    src, r, b, _c, _edges, n_vis, used = scan_rule(*args, u, 1, 0.05, NO_ZONES, 0.0, 100.0, 30.0, e, 1, 0.01, 0.001)
+    assert n_vis == 3 and used == 3 and src.tolist() == [0, 2]  # the second is missed (its draw 0.01 < 0.05)
     np.testing.assert_allclose(r, [2.0 + 0.01, 3.0 + 0.02])
     np.testing.assert_allclose(b, [0.0 - 0.001, -math.pi - 0.002])
+
+
+def test_false_returns_come_last_from_their_zone_by_its_poisson_count():
+    # no reflector; one zone 2..3 x 0..1 with rate 1: u = 0.9 gives k = 2 (cdf 0.368, 0.736, 0.920)
+    u = np.array([0.9, 0.5, 0.5, 0.0, 0.0])
+    e = np.zeros(4)
+    zones = np.array([[2.0, 0.0, 3.0, 1.0, 1.0]])
+    src, r, b, cl, _edges, n_vis, used = scan_rule(
+        np.zeros(0), np.zeros(0), 0.0, 0.0, 0.0, 100.0, 0.0, NO_I, NO_PLANES, NO_I, NO_I, 0.04, math.pi, 0.0, 0.0,
+        math.radians(0.25), NEARER_TOL, u, 0, 0.0, zones, 0.0, 100.0, 30.0, e, 0, 0.01, 0.001)
+    assert n_vis == 0 and used == 5 and src.tolist() == [-1, -1] and cl.all()
+    np.testing.assert_allclose(r, [math.hypot(2.5, 0.5), 2.0])
+    np.testing.assert_allclose(b, [math.atan2(0.5, 2.5), 0.0])
+    # beyond max_range of the zone: not drawn at all
+    src, *_rest, used = scan_rule(
+        np.zeros(0), np.zeros(0), -40.0, 0.0, 0.0, 100.0, 0.0, NO_I, NO_PLANES, NO_I, NO_I, 0.04, math.pi, 0.0, 0.0,
+        math.radians(0.25), NEARER_TOL, u, 0, 0.0, zones, 0.0, 100.0, 30.0, e, 0, 0.01, 0.001)
+    assert len(src) == 0 and used == 0
