@@ -302,8 +302,33 @@ class TrackingLocalizer:
             return None
         tx, ty, th, i00, i01, i02, i11, i12, i22, lam, chi2, dropped = out.tolist()
         self.guarded += int(dropped)
+        da, ra = det[:nm].copy(), refl[:nm].copy()
         return TrackFix(tx, ty, wrap_angle(th), (i00, i01, i02, i11, i12, i22), math.sqrt(max(lam, 0.0)),
-                        refl[:nm].tolist(), det[:nm].tolist(), n, chi2)
+                        ra.tolist(), da.tolist(), n, chi2, da, ra)
+
+
+@njit(cache=True, nogil=True)
+def _nearest(r: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` smallest of ``r`` in ascending order, ties by index (what a stable
+    argsort's first ``k`` are), by insertion into a sorted list of ``k``: no full sort."""
+    idx = np.empty(k, np.int64)
+    val = np.empty(k)
+    m = 0
+    for i in range(r.shape[0]):
+        v = r[i]
+        if m == k and v >= val[k - 1]:
+            continue
+        t = m if m < k else k - 1
+        while t > 0 and val[t - 1] > v:
+            if t < k:
+                val[t] = val[t - 1]
+                idx[t] = idx[t - 1]
+            t -= 1
+        val[t] = v
+        idx[t] = i
+        if m < k:
+            m += 1
+    return idx[:m]
 
 
 @njit(cache=True, nogil=True)
@@ -385,7 +410,7 @@ def _track_fit(r: np.ndarray, b: np.ndarray, k: int, x0: float, y0: float, h0: f
     reflector, a residual beyond ``res2``, a singular fit): the full localizer then decides.
     """
     n = r.shape[0]
-    sel = np.argsort(r, kind="mergesort")[:k] if n > k else np.arange(n)
+    sel = _nearest(r, k) if n > k else np.arange(n)
     out[11] = 0.0
     ch, sh = math.cos(h0), math.sin(h0)
     W = Spx = Spy = Sqx = Sqy = Sxx = Syy = Sxy = Syx = Srr = 0.0
@@ -486,14 +511,19 @@ class TrackFix:
     :class:`~reflectorcli.localize.Fix`, with the arrays (``cov``, ``used``, ``assoc``) built only
     when asked for (most scans never need them, and building them costs more than the fit)."""
 
-    __slots__ = ("x", "y", "heading", "std_m", "chi2", "dof", "rejected", "_c", "_refl", "_det", "_n")
+    __slots__ = ("x", "y", "heading", "std_m", "chi2", "dof", "rejected", "_c", "_refl", "_det", "_n", "det_a",
+                 "refl_a")
     ok = True
     reason = ""
 
     def __init__(self, x: float, y: float, heading: float, c: tuple[float, ...], std_m: float,
-                 refl: list[int], det: list[int], n: int, chi2: float) -> None:
+                 refl: list[int], det: list[int], n: int, chi2: float, det_a: np.ndarray | None = None,
+                 refl_a: np.ndarray | None = None) -> None:
         self.x, self.y, self.heading, self.std_m, self.chi2 = x, y, heading, std_m, chi2
         self._c, self._refl, self._det, self._n = c, refl, det, n
+        #: the matched detections and reflectors as arrays (what compiled scoring reads)
+        self.det_a = det_a if det_a is not None else np.asarray(det, dtype=np.int64)
+        self.refl_a = refl_a if refl_a is not None else np.asarray(refl, dtype=np.int64)
         self.dof = 2 * len(refl) - 3
         self.rejected = n - len(refl)
 

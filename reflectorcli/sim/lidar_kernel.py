@@ -80,6 +80,20 @@ def _blocked(x: float, y: float, qx: float, qy: float, planes: np.ndarray, p: in
 
 
 @njit(cache=True, nogil=True)
+def _prep(i: int, xs: np.ndarray, ys: np.ndarray, x: float, y: float, r2: np.ndarray, d: np.ndarray,
+          b: np.ndarray, hw: np.ndarray, phi: np.ndarray, have: np.ndarray, radius: float, beam_width: float,
+          divergence: float, fp: bool) -> None:
+    """Range, bearing, half-width and footprint angle of candidate ``i``."""
+    di = math.sqrt(r2[i])
+    d[i] = di
+    b[i] = math.atan2(ys[i] - y, xs[i] - x)
+    hw[i] = math.asin(min(radius / max(di, radius), 1.0))
+    if fp:
+        phi[i] = (beam_width / di if di > 0 else math.inf) + divergence
+    have[i] = True
+
+
+@njit(cache=True, nogil=True)
 def _find(label: np.ndarray, i: int) -> int:
     while label[i] != i:
         label[i] = label[label[i]]
@@ -200,28 +214,22 @@ def returns(xs: np.ndarray, ys: np.ndarray, x: float, y: float, heading: float, 
     b = np.empty(n)
     hw = np.empty(n)
     phi = np.zeros(n)
+    have = np.zeros(n, np.bool_)  # d, b, hw, phi computed (lazily: atan2 and asin are the cost)
     fp = beam_width > 0.0 or divergence > 0.0
-    lim2 = reach2 + nearer_tol  # a nearer partner of a reflector in reach is (about) in reach
     for i in range(n):
         ax = xs[i] - x
         ay = ys[i] - y
         d2 = ax * ax + ay * ay
         r2[i] = d2
         ok[i] = d2 <= reach2 and d2 >= min2
-        if d2 <= lim2:  # the only ones rule 5 and the returns look at
-            di = math.sqrt(d2)
-            d[i] = di
-            b[i] = math.atan2(ay, ax)
-            hw[i] = math.asin(min(radius / max(di, radius), 1.0))
-            if fp:
-                phi[i] = (beam_width / di if di > 0 else math.inf) + divergence
     for p in range(pc.shape[0]):
         ci = pc[p]
         if ok[ci] and _blocked(x, y, xs[ci], ys[ci], planes, p):
             ok[ci] = False
-    if half_fov < _PI:
-        for i in range(n):
-            if ok[i] and abs(_wrap(b[i] - heading)) > half_fov:
+    for i in range(n):
+        if ok[i]:
+            _prep(i, xs, ys, x, y, r2, d, b, hw, phi, have, radius, beam_width, divergence, fp)
+            if half_fov < _PI and abs(_wrap(b[i] - heading)) > half_fov:
                 ok[i] = False
     # rule 5 on the listed pairs: j (visible so far) farther, k nearer, within a footprint
     m = pj.shape[0]
@@ -234,6 +242,8 @@ def returns(xs: np.ndarray, ys: np.ndarray, x: float, y: float, heading: float, 
         k = pk[q]
         if not ok[j] or r2[k] > r2[j] + nearer_tol:
             continue
+        if not have[k]:
+            _prep(k, xs, ys, x, y, r2, d, b, hw, phi, have, radius, beam_width, divergence, fp)
         rk = b[k] - b[j]  # both in [-pi, pi]: one turn at most
         if rk >= _PI:
             rk -= _TWO_PI

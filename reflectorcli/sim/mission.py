@@ -167,13 +167,19 @@ class Mission:
         from reflectorcli.model.layout import MERGE_TOL
         from reflectorcli.planning.placement import corner_spots
 
+        known = self.cache.setdefault("corners", {})  # every calibration asks again
+        if node_id in known:
+            return known[node_id]
         node = self.topo.node(node_id)
         spot_xy, _, spot_node, _ = corner_spots(self.topo)
         spots = spot_xy[spot_node == self.topo.node_index[node.lattice_id]]
         if not len(spots) or not len(self.layout):
-            return np.zeros(0, dtype=np.int64)
-        d, k = self.layout.tree.query(spots)
-        return np.unique(k[d <= MERGE_TOL]).astype(np.int64)
+            out = np.zeros(0, dtype=np.int64)
+        else:
+            d, k = self.layout.tree.query(spots)
+            out = np.unique(k[d <= MERGE_TOL]).astype(np.int64)
+        known[node_id] = out
+        return out
 
     @property
     def route_length(self) -> float:

@@ -50,6 +50,8 @@ __all__ = ["SCHEMES", "simulate", "time_limit", "resolve_scheme", "sim_parts", "
 SCHEMES = SCHEME_NAMES
 #: step noises drawn at a time (odometer, gyro, compass per step)
 _STEP_BLOCK = 3 * 1024
+#: scan noises drawn at a time (the lidar kernel reserves a scan's worth and takes what it uses)
+_SCAN_BLOCK = 1 << 13
 
 
 def resolve_scheme(mission: Mission, scheme: str | None) -> str:
@@ -151,8 +153,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
 
     streams = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(3)]
     step_pool = Pool(streams[0], "normal", _STEP_BLOCK)
-    scan_noise = Pool(streams[1], "normal", 4096)
-    scan_uniform = Pool(streams[2], "uniform", 4096)
+    scan_noise = Pool(streams[1], "normal", _SCAN_BLOCK)
+    scan_uniform = Pool(streams[2], "uniform", _SCAN_BLOCK)
 
     # ---- the start: on the calibration node, heading along the first straight
     start = topo.node(spec.start.node)
@@ -174,6 +176,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     scans = ScanHandler(parts.lidar, parts.localizer, parts.tracker.fresh(), handler, mount_x=mx,
                         noise=scan_noise, uniform=scan_uniform, record=record_trace, paper=ls.fix == "paper")
     scans.truth_plan = parts.plan_list  # wrong associations
+    scans.plan_array = parts.world.plan_index if parts.world is not None else None
     t = 0.0
     calibrations: list[tuple[int, str, str, Calibration, float]] = []  # job, node, mode, result, speed
     if spec.start.case == "return_path":

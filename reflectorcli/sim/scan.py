@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from reflectorcli.geometry.angles import wrap_angle
 from reflectorcli.localize.localizer import Localizer, two_reflector_fix
@@ -176,8 +177,10 @@ class ScanHandler:
         #: the return path's calibration on the move, while it runs
         self.moving: MovingCalibration | None = None
         #: the plan's index of each world reflector (the lidar's truth), for wrong associations
-        #: the world's plan index (world reflector -> plan reflector, -1 none) as a list, for scoring
+        #: the world's plan index (world reflector -> plan reflector, -1 none) as a list and an
+        #: array, for scoring
         self.truth_plan: list[int] | None = None
+        self.plan_array: np.ndarray | None = None
 
     @property
     def slow(self) -> bool:
@@ -200,15 +203,26 @@ class ScanHandler:
             events = ("scan;calibrating" + (";calibrated" if done else "")) if self.record else ""
             return ScanOutcome(prior, FixDecision("none"), None, events)
         fix = self.tracker.locate((xe + mx * math.cos(he), ye + mx * math.sin(he), he), sc.ranges, sc.bearings)
-        if self.has_false:
-            self._count_false(sc.truth, fix, lc)
-        if fix.ok and self.truth_plan is not None and wrong_association(sc.truth, fix, self.truth_plan):
-            lc.wrong_associations += 1
-        if sc.clean is not None:
-            biased = sc.clean.size - int(np.count_nonzero(sc.clean))
+        if type(fix) is TrackFix and self.plan_array is not None:
+            # the truth's view of a fast fix, in one compiled call
+            wrong, biased, used_b, n_false, used_false = _score_track(
+                sc.truth, sc.clean if sc.clean is not None else _NO_B, fix.det_a, fix.refl_a, self.plan_array)
+            lc.wrong_associations += wrong
             lc.edge_returns += biased
-            if biased and fix.ok and used_biased(sc.clean, fix):
-                lc.edge_fixes += 1
+            lc.edge_fixes += used_b
+            lc.false_returns += n_false
+            lc.false_used += used_false
+            lc.false_rejected += n_false - used_false
+        else:
+            if self.has_false:
+                self._count_false(sc.truth, fix, lc)
+            if fix.ok and self.truth_plan is not None and wrong_association(sc.truth, fix, self.truth_plan):
+                lc.wrong_associations += 1
+            if sc.clean is not None:
+                biased = sc.clean.size - int(np.count_nonzero(sc.clean))
+                lc.edge_returns += biased
+                if biased and fix.ok and used_biased(sc.clean, fix):
+                    lc.edge_fixes += 1
         if fix.ok:
             self._paper_k += 1
             if self._paper_k >= PAPER_EVERY:
@@ -299,6 +313,38 @@ def wrong_association(truth: np.ndarray, fix: Any, plan_index: np.ndarray | list
         if w < 0 or w >= n or plan[w] != refl:
             return True
     return False
+
+
+_NO_B = np.zeros(0, dtype=np.bool_)
+
+
+@njit(cache=True, nogil=True)
+def _score_track(truth: np.ndarray, clean: np.ndarray, det: np.ndarray, refl: np.ndarray, plan: np.ndarray
+                 ) -> tuple[int, int, int, int, int]:
+    """A fast fix against the truth: whether it used a wrong reflector (as :func:`wrong_association`),
+    the scan's biased returns, whether the fix used one (:func:`used_biased`), the false returns
+    and how many of them the fix used (``clean`` empty: every return clean)."""
+    wrong = 0
+    used_b = 0
+    used_false = 0
+    n = plan.shape[0]
+    for t in range(det.shape[0]):
+        w = truth[det[t]]
+        if w < 0:
+            used_false += 1
+        if w < 0 or w >= n or plan[w] != refl[t]:
+            wrong = 1
+        if clean.shape[0] and not clean[det[t]]:
+            used_b = 1
+    biased = 0
+    for t in range(clean.shape[0]):
+        if not clean[t]:
+            biased += 1
+    n_false = 0
+    for t in range(truth.shape[0]):
+        if truth[t] < 0:
+            n_false += 1
+    return wrong, biased, used_b, n_false, used_false
 
 
 def used_biased(clean: np.ndarray, fix: Any) -> bool:
