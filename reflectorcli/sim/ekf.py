@@ -70,8 +70,9 @@ def _propagate(P: NDArray[np.float64], e02: float, e12: float, e03: float, e13: 
 
 
 @njit(cache=True, nogil=True)
-def _fuse_compass(P: NDArray[np.float64], nu: float, r: float) -> NDArray[np.float64]:
-    """Fuse ``heading + compass_bias`` (innovation ``nu``, variance ``r``); the state change."""
+def _fuse_compass(P: NDArray[np.float64], nu: float, r: float) -> tuple[float, float, float, float, float, float]:
+    """Fuse ``heading + compass_bias`` (innovation ``nu``, variance ``r``); the state change (a tuple:
+    returning an array from compiled code costs more than the update)."""
     ph = np.empty(6)
     for j in range(6):
         ph[j] = P[2, j] + P[4, j]
@@ -83,12 +84,12 @@ def _fuse_compass(P: NDArray[np.float64], nu: float, r: float) -> NDArray[np.flo
         ki = ph[i] / s
         for j in range(6):
             P[i, j] -= ki * ph[j]
-    return dx
+    return dx[0], dx[1], dx[2], dx[3], dx[4], dx[5]
 
 
 @njit(cache=True, nogil=True)
 def _fuse_pose(P: NDArray[np.float64], n0: float, n1: float, n2: float, i00: float, i01: float, i02: float,
-               i11: float, i12: float, i22: float) -> NDArray[np.float64]:
+               i11: float, i12: float, i22: float) -> tuple[float, float, float, float, float, float]:
     """Fuse a pose fix (``H = [I3 0]``, innovation ``n``, ``S^-1`` upper triangle ``i``); the state
     change. ``K = P H^T S^-1``, ``P -= K H P``."""
     k = np.empty((6, 3))
@@ -104,11 +105,12 @@ def _fuse_pose(P: NDArray[np.float64], n0: float, n1: float, n2: float, i00: flo
     for i in range(6):
         for j in range(6):
             P[i, j] -= k[i, 0] * top[0, j] + k[i, 1] * top[1, j] + k[i, 2] * top[2, j]
-    return dx
+    return dx[0], dx[1], dx[2], dx[3], dx[4], dx[5]
 
 
 @njit(cache=True, nogil=True)
-def _fuse_scalar(P: NDArray[np.float64], kk: int, nu: float, r: float) -> NDArray[np.float64]:
+def _fuse_scalar(P: NDArray[np.float64], kk: int, nu: float, r: float) -> tuple[float, float, float, float, float,
+                                                                                float]:
     """Fuse a measurement of state ``kk`` alone (innovation ``nu``, variance ``r``); the state change."""
     ph = P[:, kk].copy()
     s = ph[kk] + r
@@ -118,7 +120,7 @@ def _fuse_scalar(P: NDArray[np.float64], kk: int, nu: float, r: float) -> NDArra
         pi = ph[i] / s
         for j in range(6):
             P[i, j] -= pi * ph[j]
-    return dx
+    return dx[0], dx[1], dx[2], dx[3], dx[4], dx[5]
 
 
 
@@ -153,7 +155,7 @@ class PoseEKF:
 
     __slots__ = ("x", "y", "heading", "gyro_bias", "compass_bias", "scale", "P", "noise", "dt",
                  "_dx", "_dy", "_gx", "_gy", "_t", "_d", "_odo2", "_csum", "_cn", "rate", "estimate_scale",
-                 "_pending", "heading_nis", "heading_innovation")
+                 "_pending", "heading_nis", "heading_innovation", "_q")
 
     def __init__(self, pose: tuple[float, float, float], *, dt: float, noise: EkfNoise,
                  pose_std: tuple[float, float], gyro_bias: float = 0.0, gyro_bias_std: float = math.radians(0.5),
@@ -163,6 +165,9 @@ class PoseEKF:
         self.gyro_bias, self.compass_bias, self.scale = gyro_bias, compass_bias, scale
         self.noise = noise
         self.dt = dt
+        #: the noise model's constants as cycle uses them
+        self._q = (noise.q_position, noise.odometer**2, noise.gyro**2 * dt, noise.q_heading, noise.q_gyro_bias,
+                   noise.q_compass_bias, noise.q_scale if scale_std > 0 else 0.0, noise.compass**2, noise.compass_floor)
         diag = [pose_std[0] ** 2, pose_std[0] ** 2, pose_std[1] ** 2, gyro_bias_std**2, compass_bias_std**2,
                 scale_std**2]
         #: the covariance (6 x 6), updated in place by the compiled kernels
@@ -216,22 +221,22 @@ class PoseEKF:
     # ------------------------------------------------------------------ once per scan
     def cycle(self) -> None:
         """Propagate the covariance over the steps since the last cycle and fuse their compass."""
-        n = self.noise
+        q_pos, odo2, gyro2dt, q_head, q_gb, q_cb, q_sc, comp2, comp_floor = self._q
         P = self.P
-        if self._t > 0.0:
+        t = self._t
+        if t > 0.0:
             s = self.scale if self.scale != 0.0 else 1.0
-            d, t = self._d, self._t
-            _propagate(P, -self._dy, self._dx, self._gx, self._gy, -t, self._dx / s, self._dy / s,
-                       n.q_position * d + n.odometer**2 * self._odo2, n.gyro**2 * self.dt * t + n.q_heading * d,
-                       n.q_gyro_bias * t, n.q_compass_bias * t, n.q_scale * d if self.estimate_scale else 0.0)
+            d, dx, dy = self._d, self._dx, self._dy
+            _propagate(P, -dy, dx, self._gx, self._gy, -t, dx / s, dy / s, q_pos * d + odo2 * self._odo2,
+                       gyro2dt * t + q_head * d, q_gb * t, q_cb * t, q_sc * d)
         if self._cn:
             # the compass measures heading + compass bias: H = e_heading + e_compass_bias
-            nu = self._csum / self._cn - self.compass_bias
-            self._apply(_fuse_compass(P, nu, n.compass**2 / self._cn + n.compass_floor))
-        self._clear()
+            self._apply(_fuse_compass(P, self._csum / self._cn - self.compass_bias, comp2 / self._cn + comp_floor))
+        self._dx = self._dy = self._gx = self._gy = self._t = self._d = self._odo2 = self._csum = 0.0
+        self._cn = 0
 
-    def _apply(self, dxs: NDArray[np.float64]) -> None:
-        d0, d1, d2, d3, d4, d5 = dxs.tolist()
+    def _apply(self, dxs: tuple[float, float, float, float, float, float]) -> None:
+        d0, d1, d2, d3, d4, d5 = dxs
         self.x += d0
         self.y += d1
         self.heading = wrap_angle(self.heading + d2)

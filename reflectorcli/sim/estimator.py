@@ -302,9 +302,8 @@ class TrackingLocalizer:
             return None
         tx, ty, th, i00, i01, i02, i11, i12, i22, lam, chi2, dropped = out.tolist()
         self.guarded += int(dropped)
-        da, ra = det[:nm].copy(), refl[:nm].copy()
         return TrackFix(tx, ty, wrap_angle(th), (i00, i01, i02, i11, i12, i22), math.sqrt(max(lam, 0.0)),
-                        ra.tolist(), da.tolist(), n, chi2, da, ra)
+                        refl[:nm].copy(), det[:nm].copy(), n, chi2)
 
 
 @njit(cache=True, nogil=True)
@@ -517,15 +516,16 @@ class TrackFix:
     reason = ""
 
     def __init__(self, x: float, y: float, heading: float, c: tuple[float, ...], std_m: float,
-                 refl: list[int], det: list[int], n: int, chi2: float, det_a: np.ndarray | None = None,
-                 refl_a: np.ndarray | None = None) -> None:
+                 refl_a: np.ndarray, det_a: np.ndarray, n: int, chi2: float) -> None:
         self.x, self.y, self.heading, self.std_m, self.chi2 = x, y, heading, std_m, chi2
-        self._c, self._refl, self._det, self._n = c, refl, det, n
-        #: the matched detections and reflectors as arrays (what compiled scoring reads)
-        self.det_a = det_a if det_a is not None else np.asarray(det, dtype=np.int64)
-        self.refl_a = refl_a if refl_a is not None else np.asarray(refl, dtype=np.int64)
-        self.dof = 2 * len(refl) - 3
-        self.rejected = n - len(refl)
+        self._c, self._n = c, n
+        #: the matched detections and reflectors as arrays (what compiled scoring reads); the
+        #: lists are made when first asked for
+        self.det_a, self.refl_a = det_a, refl_a
+        self._det: list[int] | None = None
+        self._refl: list[int] | None = None
+        self.dof = 2 * len(refl_a) - 3
+        self.rejected = n - len(refl_a)
 
     @property
     def pose(self) -> tuple[float, float, float]:
@@ -534,11 +534,15 @@ class TrackFix:
     @property
     def detections(self) -> list[int]:
         """Index of each matched detection in the scan (same order as :attr:`reflectors`); not a copy."""
+        if self._det is None:
+            self._det = self.det_a.tolist()
         return self._det
 
     @property
     def reflectors(self) -> list[int]:
         """Reflector index of each matched detection; not a copy."""
+        if self._refl is None:
+            self._refl = self.refl_a.tolist()
         return self._refl
 
     @property
@@ -548,12 +552,12 @@ class TrackFix:
 
     @property
     def used(self) -> np.ndarray:
-        return np.array(self._refl, dtype=np.int64)
+        return self.refl_a.copy()
 
     @property
     def assoc(self) -> np.ndarray:
         out = np.full(self._n, -1, dtype=np.int64)
-        out[self._det] = self._refl
+        out[self.det_a] = self.refl_a
         return out
 
     @property

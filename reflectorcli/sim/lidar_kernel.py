@@ -111,7 +111,7 @@ def scan_rule(xs: np.ndarray, ys: np.ndarray, x: float, y: float, heading: float
               radius: float, half_fov: float, beam_width: float, divergence: float, resolution: float,
               nearer_tol: float, u: np.ndarray, ui: int, miss_prob: float, zones: np.ndarray, false_min2: float,
               false_max2: float, max_range: float, e: np.ndarray, ei: int, range_noise: float,
-              bearing_noise: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, bool, int, int]:
+              bearing_noise: float, src_out: np.ndarray, clean_out: np.ndarray) -> tuple[np.ndarray, bool, int, int]:
     """The readings of one scan: :func:`returns`, less the missed ones, plus false returns, plus noise.
 
     Uniform draws come from ``u[ui:]``: first one per return (missed when below ``miss_prob``;
@@ -123,8 +123,11 @@ def scan_rule(xs: np.ndarray, ys: np.ndarray, x: float, y: float, heading: float
     ``t``-th reading's range and ``e[ei + m + t]`` for its bearing. The caller reserves enough of
     both and then takes ``u_used`` uniform and ``2 m`` normal numbers.
 
-    Returns ``(source, range, bearing, clean, edges, visible, u_used)``: ``source`` -1 for a false
-    return (they come last, clean), ``visible`` the number of true returns before misses.
+    Returns ``(readings, edges, visible, u_used)``: ``readings`` (2, m) the ranges and bearings,
+    ``visible`` the number of true returns before misses; per reading the source candidate (-1 for
+    a false return: they come last, clean) and whether it is clean go to ``src_out[:m]`` and
+    ``clean_out[:m]`` (the caller's buffers, at least ``len(xs)`` + the false returns' cap long:
+    one array crosses back to Python per scan, not four).
     """
     src, rng, brg, cln, edges = returns(xs, ys, x, y, heading, reach2, min2, pc, planes, pj, pk, radius, half_fov,
                                         beam_width, divergence, resolution, nearer_tol)
@@ -185,10 +188,13 @@ def scan_rule(xs: np.ndarray, ys: np.ndarray, x: float, y: float, heading: float
             brg2[m0:] = fb[:nf]
             src, rng, brg, cln = src2, rng2, brg2, cln2
     m = src.shape[0]
+    out = np.empty((2, m))
     for t in range(m):
-        rng[t] += range_noise * e[ei + t]
-        brg[t] += bearing_noise * e[ei + m + t]
-    return src, rng, brg, cln, edges, n_vis, used
+        out[0, t] = rng[t] + range_noise * e[ei + t]
+        out[1, t] = brg[t] + bearing_noise * e[ei + m + t]
+        src_out[t] = src[t]
+        clean_out[t] = cln[t]
+    return out, edges, n_vis, used
 
 
 @njit(cache=True, nogil=True)

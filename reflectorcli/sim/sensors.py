@@ -336,6 +336,9 @@ class Lidar:
                                dtype=float).reshape(-1, 5)
         self._false_cap = len(self.interference) * MAX_FALSE_PER_ZONE
         self._false_draws = len(self.interference) * (1 + 2 * MAX_FALSE_PER_ZONE)
+        #: the compiled scan's per-reading outputs (grown as cells need)
+        self._src_buf = np.empty(0, dtype=np.int64)
+        self._clean_buf = np.empty(0, dtype=np.bool_)
         #: what the lidar's view is inside an outage: no candidate
         self._blind = _Cell(_NO_I, np.zeros((0, 2)), _NO_I, _NO_PLANES, near=False)
         self.outages = tuple(outages)
@@ -481,17 +484,23 @@ class Lidar:
             pr = self._pairs(cell, x, y)
         rule = self.rule
         nc = len(cell.xs)
+        if len(self._src_buf) < nc + self._false_cap:
+            self._src_buf = np.empty(2 * nc + self._false_cap, dtype=np.int64)
+            self._clean_buf = np.empty(2 * nc + self._false_cap, dtype=np.bool_)
         ubuf, ui = uniform.reserve(nc + self._false_draws)
         ebuf, ei = noise.reserve(2 * (nc + self._false_cap))
-        src, r, b, cl, edges, n_vis, u_used = scan_rule(
+        rb, edges, n_vis, u_used = scan_rule(
             cell.xs, cell.ys, x, y, heading, self.reach2, self.min2 if cell.near else -1.0, cell.pair_c,
             cell.pair_planes, pr[0], pr[1], self.radius, self._half_fov, rule.beam_width, rule.divergence,
             rule.resolution, NEARER_TOL, ubuf, ui, self.miss_prob, self._zones, self.min2, self.max2,
-            self.max_range, ebuf, ei, self.range_noise, self.bearing_noise)
+            self.max_range, ebuf, ei, self.range_noise, self.bearing_noise, self._src_buf, self._clean_buf)
+        m = rb.shape[1]
         uniform.advance(u_used)
-        noise.advance(2 * len(src))
-        clean = cl if edges else None
-        if len(src) and src[-1] < 0:  # false returns (they come last)
+        noise.advance(2 * m)
+        r, b = rb[0], rb[1]
+        src = self._src_buf[:m]
+        clean = self._clean_buf[:m].copy() if edges else None
+        if m and src[-1] < 0:  # false returns (they come last)
             truth = np.where(src >= 0, cell.cand[np.maximum(src, 0)] if nc else -1, -1)
         else:
             truth = cell.cand[src]

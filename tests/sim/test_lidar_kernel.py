@@ -69,6 +69,12 @@ def test_two_poles_in_line_the_farther_returns_its_visible_part():
 
 
 NO_ZONES = np.zeros((0, 5))
+_SRC = np.empty(1024, dtype=np.int64)
+_CLEAN = np.empty(1024, dtype=np.bool_)
+
+
+def _bufs():
+    return _SRC, _CLEAN
 
 
 def test_misses_and_noise_are_applied_to_the_returns_in_order():
@@ -78,7 +84,8 @@ def test_misses_and_noise_are_applied_to_the_returns_in_order():
     args = (xs, ys, 0.0, 0.0, 0.0, 100.0, 0.0, NO_I, NO_PLANES, pj, pk, 0.04, math.pi, 0.0, 0.0, math.radians(0.25),
             NEARER_TOL)
     u = np.array([7.0, 0.9, 0.01, 0.9])
-    src, r, b, _c, _edges, n_vis, used = scan_rule(*args, u, 1, 0.05, NO_ZONES, 0.0, 100.0, 30.0, e, 1, 0.01, 0.001)
+    rb, _edges, n_vis, used = scan_rule(*args, u, 1, 0.05, NO_ZONES, 0.0, 100.0, 30.0, e, 1, 0.01, 0.001, *_bufs())
+    src, r, b = _SRC[:rb.shape[1]], rb[0], rb[1]
     assert n_vis == 3 and used == 3 and src.tolist() == [0, 2]  # the second is missed (its draw 0.01 < 0.05)
     np.testing.assert_allclose(r, [2.0 + 0.01, 3.0 + 0.02])
     np.testing.assert_allclose(b, [0.0 - 0.001, -math.pi - 0.002])
@@ -89,14 +96,16 @@ def test_false_returns_come_last_from_their_zone_by_its_poisson_count():
     u = np.array([0.9, 0.5, 0.5, 0.0, 0.0])
     e = np.zeros(4)
     zones = np.array([[2.0, 0.0, 3.0, 1.0, 1.0]])
-    src, r, b, cl, _edges, n_vis, used = scan_rule(
+    rb, _edges, n_vis, used = scan_rule(
         np.zeros(0), np.zeros(0), 0.0, 0.0, 0.0, 100.0, 0.0, NO_I, NO_PLANES, NO_I, NO_I, 0.04, math.pi, 0.0, 0.0,
-        math.radians(0.25), NEARER_TOL, u, 0, 0.0, zones, 0.0, 100.0, 30.0, e, 0, 0.01, 0.001)
+        math.radians(0.25), NEARER_TOL, u, 0, 0.0, zones, 0.0, 100.0, 30.0, e, 0, 0.01, 0.001, *_bufs())
+    m = rb.shape[1]
+    src, r, b, cl = _SRC[:m], rb[0], rb[1], _CLEAN[:m]
     assert n_vis == 0 and used == 5 and src.tolist() == [-1, -1] and cl.all()
     np.testing.assert_allclose(r, [math.hypot(2.5, 0.5), 2.0])
     np.testing.assert_allclose(b, [math.atan2(0.5, 2.5), 0.0])
     # beyond max_range of the zone: not drawn at all
-    src, *_rest, used = scan_rule(
+    rb, *_rest, used = scan_rule(
         np.zeros(0), np.zeros(0), -40.0, 0.0, 0.0, 100.0, 0.0, NO_I, NO_PLANES, NO_I, NO_I, 0.04, math.pi, 0.0, 0.0,
-        math.radians(0.25), NEARER_TOL, u, 0, 0.0, zones, 0.0, 100.0, 30.0, e, 0, 0.01, 0.001)
-    assert len(src) == 0 and used == 0
+        math.radians(0.25), NEARER_TOL, u, 0, 0.0, zones, 0.0, 100.0, 30.0, e, 0, 0.01, 0.001, *_bufs())
+    assert rb.shape[1] == 0 and used == 0
