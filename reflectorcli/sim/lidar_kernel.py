@@ -102,7 +102,7 @@ def _find(label: np.ndarray, i: int) -> int:
 
 
 #: false returns drawn at most per interference zone and scan (the caller reserves draws for them)
-MAX_FALSE_PER_ZONE = 256
+MAX_FALSE_PER_ZONE = 64
 
 
 @njit(cache=True, nogil=True)
