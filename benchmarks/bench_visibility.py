@@ -79,7 +79,8 @@ def main() -> None:
         return (time.process_time() - t0) / len(xs) * 1e6
 
     with_rule = min(per_scan() for _ in range(reps))
-    lidar._rule5 = lambda *a, **k: None  # type: ignore[method-assign]
+    none = np.zeros(0, dtype=np.int64)
+    lidar._pairs = lambda cell, x, y: (none, none)  # type: ignore[method-assign]  # no pair may meet: rule 5 off
     without = min(per_scan() for _ in range(reps))
     print(f"simulated lidar along aisle y=3 of paper-1m: {with_rule:.0f} us per scan with rule 5, "
           f"{without:.0f} us without (CPU)")
