@@ -34,6 +34,10 @@ def locate_cmd(
                                   "(default 0.3 x reflector spacing).")] = None,
     heading_gate_deg: Annotated[float, typer.Option(
         "--heading-gate-deg", min=0.0, help="Largest heading error of the priors that association tolerates.")] = 3.0,
+    edge_filter: Annotated[bool, typer.Option(
+        "--edge-filter", help="Leave out detections within one beam footprint (+2 cm) in angle of a nearer "
+                              "detection: a reflector partly behind another returns a biased centre (rule 5). "
+                              "Helps along rows of poles; costs fixes where placement error dominates.")] = False,
     max_rows: Annotated[int, typer.Option("--rows", min=1, help="Rows of the table (without --json).")] = 30,
 ) -> None:
     """Fix the lidar's pose from reflector detections: association with the prior through a
@@ -66,7 +70,7 @@ def locate_cmd(
             lidar = replace(lidar, max_range=max_range_m)
         scans = load_scans(scans_file)
         loc = Localizer.from_layout(lay, lidar, prior_position_gate_m=gate_m,
-                                    prior_heading_gate_rad=math.radians(heading_gate_deg))
+                                    prior_heading_gate_rad=math.radians(heading_gate_deg), edge_filter=edge_filter)
         t1 = time.perf_counter()
         batches = locate_scan_set(loc, scans)
         t2 = time.perf_counter()

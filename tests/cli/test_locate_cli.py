@@ -274,3 +274,18 @@ def test_scan_bad_log_exit_2(tmp_path):
     res = run_cli("scan", csv, "--json")
     assert res.exit_code == 2 and res.stdout == ""
     assert "s.csv:3: range_m: not a number" in res.stderr
+
+
+def test_edge_filter_leaves_out_detections_behind_nearer_ones(tmp_path, paper):
+    """--edge-filter: the point detections of scan_of include poles that overlap nearer ones in
+    angle (a real lidar would return their visible part's biased centre); with the flag those are
+    rejected, the fix still holds; without it every detection is used."""
+    _, lay = paper
+    x, y, h = 5.3, 0.1, 0.0
+    p = write_scans(tmp_path, [{"prior": [x + 0.02, y - 0.01, 0.5], "detections": scan_of(lay, (x, y, h))}])
+    plain = run_cli("locate", PAPER, p, "--json").json()["fixes"][0]
+    filt = run_cli("locate", PAPER, p, "--json", "--edge-filter").json()["fixes"][0]
+    assert plain["ok"] and filt["ok"]
+    assert plain["rejected"] == 0 and filt["rejected"] > 0
+    assert len(filt["used"]) == len(plain["used"]) - filt["rejected"]
+    assert filt["x"] == pytest.approx(x, abs=1e-6) and filt["y"] == pytest.approx(y, abs=1e-6)
