@@ -6,9 +6,7 @@ mechanical error: 4 % wheel mismatch, 0.3 deg/m heading bias, compass and gyro b
 calibration at the start node (a fixed cost per run: five full fixes), the lidar model and the
 fix per scan (on the run's own poses), and what is left per step (the inlined step loop, the
 per-scan decisions and control, scoring). The first run of a mission also builds the lidar's
-visibility cells; it is reported apart ("cold"). Sub-cells of the visibility cache are sorted out
-once the lidar has scanned in them a few times, so the first repeats of a mission can be a little
-slower than the later ones (the median hides that).
+visibility cells and loads the compiled kernels (numba's cache); it is reported apart ("cold").
 
 Then the tracking figures issue 5 asks for, over several seeds with 1 % wheel-radius mismatch and
 0.2 deg/m heading bias forced on every mission: goals reached on the road, the worst RMS offset on

@@ -11,14 +11,16 @@ real lidar returns at its edges (a partly hidden reflector whose visible part ho
 returns that part's centre, reflectors within one footprint merge into one echo; ``Scan.clean``
 marks those for scoring). The reflectors that may stand in the way are the cell's candidates
 (those one obstacle hides from the whole cell are not among them, a difference from ``check``
-only where a hidden reflector's span reaches past the obstacle's edge); the pairs that can meet
-from a sub-cell are listed once per sub-cell, so a scan tests only those. Line of sight is the hot path (one call per scan), so it is prepared per 1 m cell of
-the lidar's position, lazily and cached: the reflectors within reach of the cell, minus those
-that one obstacle hides from the whole cell (from all four corners of a convex cell behind a
-convex piece, the whole cell is in its shadow), and, for the rest, the obstacle pieces whose
-bounding box touches the box around the cell and the reflector — the only ones that can cut the
-ray. Per scan that leaves a short vectorised Cyrus-Beck test of the ray against those pieces.
-Obstacles are split into convex pieces (rectangles as they are, other polygons triangulated).
+only where a hidden reflector's span reaches past the obstacle's edge). What a scan needs is
+prepared per 1 m cell of the lidar's position, lazily and cached: the reflectors within reach of
+the cell, minus those that one obstacle hides from the whole cell (from all four corners of a
+convex cell behind a convex piece, the whole cell is in its shadow), and, for the rest, the
+obstacle pieces whose bounding box touches the box around the cell and the reflector — the only
+ones that can cut the ray; and per 0.25 m sub-cell the pairs of reflectors that may come within a
+footprint of each other (rule 5). Per scan, one compiled call
+(:func:`~reflectorcli.sim.lidar_kernel.scan_rule`) applies the rule to those, with misses, false
+returns and noise. Obstacles are split into convex pieces (rectangles as they are, other polygons
+triangulated).
 
 Noise comes from pre-drawn blocks of a :class:`numpy.random.Generator` (:class:`Pool`), so the
 per-scan cost is a slice, and each kind of noise has its own stream (changing the miss
