@@ -19,6 +19,7 @@ from .common import (
     emit_json,
     err,
     handled,
+    note_first_compile,
     out,
     parse_levels,
     refuse_clobber,
@@ -87,6 +88,7 @@ def batch_cmd(
             raise UsageError("--levels needs --study")
         refuse_clobber([("run table", output), ("plot", plot)], [mission_file])
         mission = load_mission(mission_file)
+        note_first_compile()
         refuse_clobber([("run table", output), ("plot", plot)], list(mission.input_files))
         ranges = randomize_spec(mission)
         base = mission.seed if seed is None else seed

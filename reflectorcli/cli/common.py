@@ -159,3 +159,13 @@ def parse_levels(text: str | None, option: str = "--levels") -> list[float] | No
     if not all(math.isfinite(v) for v in levels):
         raise UsageError(f"{option} '{text}' holds a value that is not a finite number")
     return levels
+
+
+def note_first_compile() -> None:
+    """Say so before the simulator compiles its kernels (the first run on a machine), so that a
+    quiet 10–20 s does not look like a hang."""
+    from reflectorcli.sim.lidar_kernel import kernels_cached
+
+    if not kernels_cached():
+        err.print("compiling the simulator's kernels (the first run on this machine; cached afterwards, "
+                  "10–20 s) ...", markup=False)

@@ -15,6 +15,7 @@ from .common import (
     check_writable,
     emit_json,
     handled,
+    note_first_compile,
     out,
     refuse_clobber,
 )
@@ -60,6 +61,7 @@ def run_cmd(
         refuse_clobber([("trace", trace), ("plot", plot)], [mission_file])
         mission = load_mission(mission_file)
         refuse_clobber([("trace", trace), ("plot", plot)], list(mission.input_files))
+        note_first_compile()
         if bag is not None:  # the run as a ROS bag (sim.recording, io.bagwriter)
             from ..errors import UsageError
             from ..io.bagwriter import FORMATS, STORAGES, bag_target

@@ -14,6 +14,7 @@ from .common import (
     emit_json,
     err,
     handled,
+    note_first_compile,
     out,
     parse_levels,
     refuse_clobber,
@@ -79,6 +80,7 @@ def tune_cmd(
                     raise UsageError(f"--{stage}-values must not be negative")
                 ladders[stage] = tuple(values)
         mission = load_mission(mission_file)
+        note_first_compile()
         refuse_clobber([("tuned mission", output), ("run log", log)], list(mission.input_files))
         ranges = randomize_spec(mission)
         executor = make_executor(workers, scheduler)

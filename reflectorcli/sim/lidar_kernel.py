@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["scan_rule", "returns"]
+__all__ = ["scan_rule", "returns", "kernels_cached"]
 
 _EPS_T = 1e-9
 _PI = math.pi
@@ -402,3 +402,15 @@ def returns(xs: np.ndarray, ys: np.ndarray, x: float, y: float, heading: float, 
         brg[g] = _wrap(first[g] + woff[g] / ws - heading)
         cln[g] = size[g] == 1 and clean[src[g]]
     return src, rng, brg, cln, True
+
+
+def kernels_cached() -> bool:
+    """Whether numba's cache already holds the simulator's kernels (otherwise the first scan
+    compiles them, 10–20 s on a 2-core machine, once). A hint for the command line; numba's own
+    cache decides, and any doubt answers True (say nothing)."""
+    try:
+        import os
+
+        return bool(os.path.exists(scan_rule._cache._cache_file._index_path))
+    except Exception:  # noqa: BLE001 - numba's internals may move; the hint is not worth an error
+        return True
