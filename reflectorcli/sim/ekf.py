@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numba import njit
@@ -109,6 +108,34 @@ def _fuse_pose(P: NDArray[np.float64], n0: float, n1: float, n2: float, i00: flo
 
 
 @njit(cache=True, nogil=True)
+def _innovate(P: NDArray[np.float64], nu0: float, nu1: float, nu2: float, c0: float, c1: float, c2: float,
+              c3: float, c4: float, c5: float, fm: float, fr: float, pend: NDArray[np.float64]
+              ) -> tuple[float, float, bool]:
+    """A pose fix's innovation ``nu`` with its covariance ``c`` (upper triangle) plus the floors:
+    the position's squared Mahalanobis distance, the heading's normalised innovation squared,
+    and whether ``S`` inverts (then ``pend`` = ``nu`` and ``S^-1``'s upper triangle)."""
+    s00, s01, s02 = P[0, 0] + c0 + fm, P[0, 1] + c1, P[0, 2] + c2
+    s11, s12, s22 = P[1, 1] + c3 + fm, P[1, 2] + c4, P[2, 2] + c5 + fr
+    # S^-1 by cofactors (S symmetric positive definite)
+    c00 = s11 * s22 - s12 * s12
+    c01 = s02 * s12 - s01 * s22
+    c02 = s01 * s12 - s02 * s11
+    c11 = s00 * s22 - s02 * s02
+    c12 = s01 * s02 - s00 * s12
+    c22 = s00 * s11 - s01 * s01
+    det = s00 * c00 + s01 * c01 + s02 * c02
+    ok = det > 0
+    if ok:
+        pend[0], pend[1], pend[2] = nu0, nu1, nu2
+        pend[3], pend[4], pend[5] = c00 / det, c01 / det, c02 / det
+        pend[6], pend[7], pend[8] = c11 / det, c12 / det, c22 / det
+    nis = nu2 * nu2 / s22 if s22 > 0 else math.inf
+    det2 = s00 * s11 - s01 * s01
+    d2 = (nu0 * (s11 * nu0 - s01 * nu1) + nu1 * (s00 * nu1 - s01 * nu0)) / det2 if det2 > 0 else math.inf
+    return d2, nis, ok
+
+
+@njit(cache=True, nogil=True)
 def _fuse_scalar(P: NDArray[np.float64], kk: int, nu: float, r: float) -> tuple[float, float, float, float, float,
                                                                                 float]:
     """Fuse a measurement of state ``kk`` alone (innovation ``nu``, variance ``r``); the state change."""
@@ -155,7 +182,7 @@ class PoseEKF:
 
     __slots__ = ("x", "y", "heading", "gyro_bias", "compass_bias", "scale", "P", "noise", "dt",
                  "_dx", "_dy", "_gx", "_gy", "_t", "_d", "_odo2", "_csum", "_cn", "rate", "estimate_scale",
-                 "_pending", "heading_nis", "heading_innovation", "_q")
+                 "_pending", "heading_nis", "heading_innovation", "_q", "_pend", "_floors")
 
     def __init__(self, pose: tuple[float, float, float], *, dt: float, noise: EkfNoise,
                  pose_std: tuple[float, float], gyro_bias: float = 0.0, gyro_bias_std: float = math.radians(0.5),
@@ -165,6 +192,9 @@ class PoseEKF:
         self.gyro_bias, self.compass_bias, self.scale = gyro_bias, compass_bias, scale
         self.noise = noise
         self.dt = dt
+        #: the innovation kept for fuse (nu, S^-1 upper triangle) and the fix floors' variances
+        self._pend = np.zeros(9)
+        self._floors = (noise.fix_floor_m**2, noise.fix_floor_rad**2)
         #: the noise model's constants as cycle uses them
         self._q = (noise.q_position, noise.odometer**2, noise.gyro**2 * dt, noise.q_heading, noise.q_gyro_bias,
                    noise.q_compass_bias, noise.q_scale if scale_std > 0 else 0.0, noise.compass**2, noise.compass_floor)
@@ -175,7 +205,7 @@ class PoseEKF:
         self.estimate_scale = scale_std > 0
         #: the last bias-corrected gyro rate (what the drive's yaw-rate loop reads)
         self.rate = 0.0
-        self._pending: tuple[Any, Any] | None = None
+        self._pending: bool | None = None
         #: normalised innovation squared of the heading of the last fix offered to :meth:`innovation`
         self.heading_nis = 0.0
         self.heading_innovation = 0.0
@@ -249,37 +279,20 @@ class PoseEKF:
         """Squared Mahalanobis distance of a reference-point fix's position innovation; ``cov`` is
         the fix's covariance as the upper triangle ``(xx, xy, xh, yy, yh, hh)``. The innovation is
         kept for :meth:`fuse`."""
-        n = self.noise
-        fm, fr = n.fix_floor_m**2, n.fix_floor_rad**2
-        nu = (fix[0] - self.x, fix[1] - self.y, wrap_angle(fix[2] - self.heading))
-        p00, p01, p02, _, _, _, _, p11, p12, _, _, _, _, _, p22 = self.P.ravel()[:15].tolist()
-        s00, s01, s02 = p00 + cov[0] + fm, p01 + cov[1], p02 + cov[2]
-        s11, s12, s22 = p11 + cov[3] + fm, p12 + cov[4], p22 + cov[5] + fr
-        # S^-1 by cofactors (S symmetric positive definite)
-        c00 = s11 * s22 - s12 * s12
-        c01 = s02 * s12 - s01 * s22
-        c02 = s01 * s12 - s02 * s11
-        c11 = s00 * s22 - s02 * s02
-        c12 = s01 * s02 - s00 * s12
-        c22 = s00 * s11 - s01 * s01
-        det = s00 * c00 + s01 * c01 + s02 * c02
-        if det > 0:
-            si = (c00 / det, c01 / det, c02 / det, c11 / det, c12 / det, c22 / det)
-            self._pending = (nu, si)
-        else:
-            self._pending = None
-        self.heading_innovation = nu[2]
-        self.heading_nis = nu[2] * nu[2] / s22 if s22 > 0 else math.inf
-        det2 = s00 * s11 - s01 * s01
-        a, b = nu[0], nu[1]
-        return (a * (s11 * a - s01 * b) + b * (s00 * b - s01 * a)) / det2 if det2 > 0 else math.inf
+        nu2 = wrap_angle(fix[2] - self.heading)
+        d2, nis, ok = _innovate(self.P, fix[0] - self.x, fix[1] - self.y, nu2, cov[0], cov[1], cov[2], cov[3],
+                                cov[4], cov[5], self._floors[0], self._floors[1], self._pend)
+        self._pending = True if ok else None
+        self.heading_innovation = nu2
+        self.heading_nis = nis
+        return d2
 
     def fuse(self) -> None:
         """Fuse the fix whose :meth:`innovation` was just computed (with its own covariance)."""
         if self._pending is None:
             return
-        (n0, n1, n2), (i00, i01, i02, i11, i12, i22) = self._pending
         self._pending = None
+        n0, n1, n2, i00, i01, i02, i11, i12, i22 = self._pend.tolist()
         self._apply(_fuse_pose(self.P, n0, n1, n2, i00, i01, i02, i11, i12, i22))
 
     def reset(self, fix: tuple[float, float, float], cov: tuple[float, ...]) -> None:

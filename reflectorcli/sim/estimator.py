@@ -291,7 +291,9 @@ class TrackingLocalizer:
         out, det, refl = self._out, self._det, self._refl
         guard = self.guard
         if guard is not None:
-            cand, cxs, cys, indptr, partners = guard.partners(prior[0], prior[1])
+            s = guard.lidar.sub
+            got = guard._csr.get((math.floor(prior[0] / s), math.floor(prior[1] / s)))
+            cand, cxs, cys, indptr, partners = got if got is not None else guard.partners(prior[0], prior[1])
             bw, dv, rad = guard.beam_width, guard.divergence, guard.radius
         else:
             cand, cxs, cys, indptr, partners, bw, dv, rad = _NO_I, _NO_F, _NO_F, _NO_I, _NO_I, 0.0, 0.0, 0.0

@@ -483,22 +483,30 @@ class Lidar:
             cell = self._cells.get(key)
             if cell is None:
                 cell = self._cells[key] = self._cell(*key)
-            pr = self._pairs(cell, x, y)
+            s = self.sub
+            pr = cell.occ.get((math.floor(x / s), math.floor(y / s)))
+            if pr is None:
+                pr = self._pairs(cell, x, y)
         rule = self.rule
         nc = len(cell.xs)
         if len(self._src_buf) < nc + self._false_cap:
             self._src_buf = np.empty(2 * nc + self._false_cap, dtype=np.int64)
             self._clean_buf = np.empty(2 * nc + self._false_cap, dtype=np.bool_)
-        ubuf, ui = uniform.reserve(nc + self._false_draws)
-        ebuf, ei = noise.reserve(2 * (nc + self._false_cap))
+        # Pool.reserve, inlined (every scan)
+        ui, ubuf = uniform._i, uniform._buf
+        if ui + nc + self._false_draws > len(ubuf):
+            ubuf, ui = uniform.reserve(nc + self._false_draws)
+        ei, ebuf = noise._i, noise._buf
+        if ei + 2 * (nc + self._false_cap) > len(ebuf):
+            ebuf, ei = noise.reserve(2 * (nc + self._false_cap))
         rb, edges, n_vis, u_used = scan_rule(
             cell.xs, cell.ys, x, y, heading, self.reach2, self.min2 if cell.near else -1.0, cell.pair_c,
             cell.pair_planes, pr[0], pr[1], self.radius, self._half_fov, rule.beam_width, rule.divergence,
             rule.resolution, NEARER_TOL, ubuf, ui, self.miss_prob, self._zones, self.min2, self.max2,
             self.max_range, ebuf, ei, self.range_noise, self.bearing_noise, self._src_buf, self._clean_buf)
         m = rb.shape[1]
-        uniform.advance(u_used)
-        noise.advance(2 * m)
+        uniform._i = ui + u_used
+        noise._i = ei + 2 * m
         r, b = rb[0], rb[1]
         src = self._src_buf[:m]
         clean = self._clean_buf[:m].copy() if edges else None
