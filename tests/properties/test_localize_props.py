@@ -82,8 +82,12 @@ def test_exact_detections_give_the_exact_pose(scene):
 def test_false_returns_away_from_reflectors_change_nothing(scene, fakes, rnd):
     pose, prior, radius = scene
     fakes_xy = np.array(fakes)
-    # keep fakes more than the coarse gate cap from every reflector and not on the lidar
+    # keep fakes more than the coarse gate cap from every reflector, where the localizer sees them
+    # (projected with the prior: its heading error moves a far fake sideways), and not on the lidar
+    fr0, fb0 = measure(fakes_xy, pose)
+    seen = np.stack([prior[0] + fr0 * np.cos(fb0 + prior[2]), prior[1] + fr0 * np.sin(fb0 + prior[2])], axis=1)
     far = np.min(np.hypot(fakes_xy[:, None, 0] - GRID[None, :, 0], fakes_xy[:, None, 1] - GRID[None, :, 1]), 1) > 0.46
+    far &= np.min(np.hypot(seen[:, None, 0] - GRID[None, :, 0], seen[:, None, 1] - GRID[None, :, 1]), 1) > 0.46
     far &= np.hypot(*(fakes_xy - pose[:2]).T) > 0.2
     fakes_xy = fakes_xy[far]
     idx = np.flatnonzero(np.hypot(*(GRID - pose[:2]).T) < radius)
