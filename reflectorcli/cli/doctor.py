@@ -20,7 +20,7 @@ from .common import EXIT_FAIL, app, emit_json, handled, out
 REQUIRED = [
     ("typer", "typer"), ("rich", "rich"), ("PyYAML", "yaml"), ("numpy", "numpy"), ("scipy", "scipy"),
     ("shapely", "shapely"), ("pydantic", "pydantic"), ("matplotlib", "matplotlib"), ("ezdxf", "ezdxf"),
-    ("rosbags", "rosbags"),
+    ("rosbags", "rosbags"), ("msgspec", "msgspec"), ("ruamel.yaml", "ruamel.yaml"), ("numba", "numba"),
 ]
 #: Optional parts: (name, what it enables, probe).
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
@@ -148,6 +148,12 @@ def diagnose(root: Path | None = None) -> Report:
 
     rep = Report(__version__, sys.version.split()[0], platform.platform())
     rep.dependencies = [_dependency(d, m) for d, m in REQUIRED]
+    for c in rep.dependencies:
+        if c.name == "numba" and c.ok:  # the simulator's compiled kernels: cached, or compiled on first use
+            from reflectorcli.sim.lidar_kernel import kernels_cached
+
+            c.detail += ("; the simulator's kernels are compiled and cached" if kernels_cached() else
+                         "; the simulator's kernels are not compiled yet: the first run compiles them (10–20 s)")
     rep.optional = _optional()
     rep.examples = _examples(root)
     return rep

@@ -15,7 +15,9 @@ def test_doctor_json_lists_dependencies_and_optional_parts(tmp_path):
     rep = res.json()
     assert rep["ok"] is True
     names = {c["name"] for c in rep["dependencies"]}
-    assert {"numpy", "shapely", "pydantic", "typer", "rosbags", "ezdxf"} <= names
+    assert {"numpy", "shapely", "pydantic", "typer", "rosbags", "ezdxf", "msgspec", "ruamel.yaml", "numba"} <= names
+    numba = next(c for c in rep["dependencies"] if c["name"] == "numba")
+    assert "the simulator's kernels" in numba["detail"]
     assert all(c["ok"] for c in rep["dependencies"])
     assert {c["name"] for c in rep["optional"]} == {"dask.distributed", "chromium"}
     (example,) = rep["examples"]
