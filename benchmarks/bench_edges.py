@@ -5,7 +5,8 @@ echo for two within a beam footprint; the simulator's lidar does both. Per case,
 seeds, with the AGV's edge guard off and on (``localization.edge_guard``): biased returns per
 scan, the share of fixes that used one, fixes outside their own 3-sigma ellipse against the truth
 (an honest fix has 0.3 % there), the fix RMS and worst fix error against the truth, scans without
-a fix, and the cross-track RMS.
+a fix, and the cross-track RMS. Then the full localizer's edge filter on the lidar's own scans:
+the share of biased detections it catches and of clean ones it takes with them.
 
 Cases: the example missions; pick-run on paper-1m's optimized layout (sparse: the nearest
 reflectors are the ones that hide each other); a drive on nav350-aisles (70 m range, 20 mm + 5
@@ -30,6 +31,31 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from reflectorcli.sim import load_mission, simulate  # noqa: E402
+from reflectorcli.sim.runner import sim_parts  # noqa: E402
+from reflectorcli.sim.sensors import Pool  # noqa: E402
+
+
+def filter_quality(mission, every: int = 25) -> tuple[int, int, int, int]:
+    """The full localizer's edge filter on the lidar's scans along the run's own track (every
+    ``every``-th step): biased detections it catches and misses, clean ones it takes and keeps."""
+    import numpy as np
+
+    r = simulate(mission, record_trace=True)
+    parts = sim_parts(mission)
+    tr, loc = r.trace, parts.localizer
+    noise, uni = Pool(np.random.default_rng(0)), Pool(np.random.default_rng(1), "uniform")
+    caught = missed = taken = kept = 0
+    for i in range(0, len(tr), every):
+        sc = parts.lidar.scan(float(tr["x_m"][i]), float(tr["y_m"][i]), float(tr["heading_rad"][i]), noise, uni)
+        if sc.clean is None or len(sc.ranges) < 2:
+            continue
+        e = loc._edges(sc.ranges[None, :], sc.bearings[None, :], np.ones((1, len(sc.ranges)), bool))[0]
+        bad = ~sc.clean & (sc.truth >= 0)
+        caught += int((e & bad).sum())
+        missed += int((~e & bad).sum())
+        taken += int((e & ~bad).sum())
+        kept += int((~e & ~bad).sum())
+    return caught, missed, taken, kept
 
 
 def _optimized_paper_mission(tmp: Path) -> Path:
@@ -89,6 +115,12 @@ def main() -> int:
                   f"{100 * using / max(fixes, 1):10.1f}% {100 * outl / max(fixes, 1):9.2f}% {fix_rms:10.2f} "
                   f"{worst * 1e3:8.1f} {100 * nofix / max(scans, 1):6.1f}% {1e3 * math.sqrt(xt2 / args.seeds):9.2f} "
                   f"{reached:>3}/{args.seeds}")
+    print("\nthe full localizer's edge filter on the lidar's scans along each run (the simulator's fallback;"
+          " off for locate unless --edge-filter)")
+    print(f"{'mission':<20} {'biased caught':>13} {'clean taken':>11}")
+    for f in files:
+        c, m_, t, k = filter_quality(load_mission(f))
+        print(f"{load_mission(f).name:<20} {100 * c / max(c + m_, 1):12.1f}% {100 * t / max(t + k, 1):10.1f}%")
     return 0
 
 

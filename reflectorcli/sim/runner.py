@@ -71,8 +71,6 @@ class _Parts:
     tracker: TrackingLocalizer
     #: what the lidar sees (the plan unless the mission has a ``world:`` section)
     world: World | None = None
-    #: ``world.plan_index`` as a list (scoring reads it every scan)
-    plan_list: list[int] | None = None
 
 
 def sim_parts(mission: Mission, seed: int | None = None) -> _Parts:
@@ -114,7 +112,7 @@ def sim_parts(mission: Mission, seed: int | None = None) -> _Parts:
                               range_noise=0.0, bearing_noise=0.0, cells=cache.setdefault("visibility_cells", {}),
                               cell=min(1.0, topo.lattice.spacing), rule=LidarRule.from_lidar(lid))
             guard = EdgeGuard(predictor, ls.edge_guard_margin_m)
-        parts = _Parts(lidar, localizer, TrackingLocalizer(localizer, guard=guard), world, world.plan_index.tolist())
+        parts = _Parts(lidar, localizer, TrackingLocalizer(localizer, guard=guard), world)
         for k in [k for k in cache if isinstance(k, tuple) and k[0] == "parts"]:
             del cache[k]  # one lidar setting at a time: tuning sweeps would pile them up
         cache[key] = parts
@@ -175,7 +173,6 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                               max_fix_std=ls.max_fix_std_m, mount_x=mx, gate_chi2=ls.mismatch_gate_chi2)
     scans = ScanHandler(parts.lidar, parts.localizer, parts.tracker.fresh(), handler, mount_x=mx,
                         noise=scan_noise, uniform=scan_uniform, record=record_trace, paper=ls.fix == "paper")
-    scans.truth_plan = parts.plan_list  # wrong associations
     scans.plan_array = parts.world.plan_index if parts.world is not None else None
     t = 0.0
     calibrations: list[tuple[int, str, str, Calibration, float]] = []  # job, node, mode, result, speed

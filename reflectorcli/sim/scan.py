@@ -30,7 +30,7 @@ from .sensors import Lidar, Pool
 from .vehicle import Body
 
 __all__ = ["PAPER_EVERY", "NavFix", "MovingCalibration", "ScanOutcome", "ScanHandler", "paper_pose",
-           "paper_nav_fix", "reference_pose", "wrong_association", "used_biased", "outside_3sigma"]
+           "paper_nav_fix", "reference_pose", "matched", "outside_3sigma"]
 
 #: every this many fixed scans, the paper's two-reflector fix is computed beside the full fix
 PAPER_EVERY = 10
@@ -172,14 +172,11 @@ class ScanHandler:
         #: 0.2 degrees is not fused (a full fix's heading is good to a few hundredths of a degree)
         self.gate_nis = 10.83
         self.gate_heading = math.radians(0.2)
-        self.has_false = bool(lidar.interference)
         self._paper_k = 0
         #: the return path's calibration on the move, while it runs
         self.moving: MovingCalibration | None = None
         #: the plan's index of each world reflector (the lidar's truth), for wrong associations
-        #: the world's plan index (world reflector -> plan reflector, -1 none) as a list and an
-        #: array, for scoring
-        self.truth_plan: list[int] | None = None
+        #: the world's plan index (world reflector -> plan reflector, -1 none), for scoring
         self.plan_array: np.ndarray | None = None
 
     @property
@@ -203,26 +200,18 @@ class ScanHandler:
             events = ("scan;calibrating" + (";calibrated" if done else "")) if self.record else ""
             return ScanOutcome(prior, FixDecision("none"), None, events)
         fix = self.tracker.locate((xe + mx * math.cos(he), ye + mx * math.sin(he), he), sc.ranges, sc.bearings)
-        if type(fix) is TrackFix and self.plan_array is not None:
-            # the truth's view of a fast fix, in one compiled call
-            wrong, biased, used_b, n_false, used_false = _score_track(
-                sc.truth, sc.clean if sc.clean is not None else _NO_B, fix.det_a, fix.refl_a, self.plan_array)
+        # the truth's view of the fix, in one compiled call (wrong reflector, biased and false returns)
+        det, refl = matched(fix, len(sc.truth))
+        wrong, biased, used_b, n_false, used_false = _score_fix(
+            sc.truth, sc.clean if sc.clean is not None else _NO_B, det, refl,
+            self.plan_array if self.plan_array is not None else _NO_I)
+        if self.plan_array is not None:
             lc.wrong_associations += wrong
-            lc.edge_returns += biased
-            lc.edge_fixes += used_b
-            lc.false_returns += n_false
-            lc.false_used += used_false
-            lc.false_rejected += n_false - used_false
-        else:
-            if self.has_false:
-                self._count_false(sc.truth, fix, lc)
-            if fix.ok and self.truth_plan is not None and wrong_association(sc.truth, fix, self.truth_plan):
-                lc.wrong_associations += 1
-            if sc.clean is not None:
-                biased = sc.clean.size - int(np.count_nonzero(sc.clean))
-                lc.edge_returns += biased
-                if biased and fix.ok and used_biased(sc.clean, fix):
-                    lc.edge_fixes += 1
+        lc.edge_returns += biased
+        lc.edge_fixes += used_b
+        lc.false_returns += n_false
+        lc.false_used += used_false
+        lc.false_rejected += n_false - used_false
         if fix.ok:
             self._paper_k += 1
             if self._paper_k >= PAPER_EVERY:
@@ -280,50 +269,33 @@ class ScanHandler:
                     events += ";mismatch;slowdown"
         return ScanOutcome(prior, dec, nav, events)
 
-    @staticmethod
-    def _count_false(truth: np.ndarray, fix: Any, lc: LegCounters) -> None:
-        if not len(truth) or truth[-1] >= 0:  # false returns come last (Lidar.scan)
-            return
-        false_mask = truth < 0
-        n_false = int(np.count_nonzero(false_mask))
-        lc.false_returns += n_false
-        if type(fix) is TrackFix:  # its matched detections, without building the array
-            first_false = len(truth) - n_false
-            used_false = sum(1 for d in fix.detections if d >= first_false)
-        else:
-            used_false = int((fix.assoc[false_mask] >= 0).sum()) if len(fix.assoc) == len(truth) else 0
-        lc.false_used += used_false
-        lc.false_rejected += n_false - used_false
 
-
-def wrong_association(truth: np.ndarray, fix: Any, plan_index: np.ndarray | list[int]) -> bool:
-    """Whether ``fix`` used a detection for a reflector other than the one that made it
-    (``truth``: world index per detection, -1 false; ``plan_index``: world -> plan, -1 none, an
-    array or, cheaper per scan, a list)."""
+def matched(fix: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The detections a fix used and their reflectors, as arrays (empty for a refused fix, or one
+    whose association does not cover the scan's ``n`` detections)."""
+    if not fix.ok:
+        return _NO_I, _NO_I
     if type(fix) is TrackFix:
-        pairs: Any = zip(fix.detections, fix.reflectors)
-    else:
-        assoc = np.asarray(fix.assoc)
-        pairs = ((int(d), int(assoc[d])) for d in np.flatnonzero(assoc >= 0)) if len(assoc) == len(truth) else iter(())
-    plan = plan_index if type(plan_index) is list else np.asarray(plan_index).tolist()
-    world = truth.tolist()  # plain ints: a dozen lookups per scan
-    n = len(plan)
-    for det, refl in pairs:
-        w = world[det]
-        if w < 0 or w >= n or plan[w] != refl:
-            return True
-    return False
+        return fix.det_a, fix.refl_a
+    assoc = np.asarray(fix.assoc, dtype=np.int64)
+    if len(assoc) != n:
+        return _NO_I, _NO_I
+    det = np.flatnonzero(assoc >= 0)
+    return det, assoc[det]
 
 
 _NO_B = np.zeros(0, dtype=np.bool_)
+_NO_I = np.zeros(0, dtype=np.int64)
 
 
 @njit(cache=True, nogil=True)
-def _score_track(truth: np.ndarray, clean: np.ndarray, det: np.ndarray, refl: np.ndarray, plan: np.ndarray
-                 ) -> tuple[int, int, int, int, int]:
-    """A fast fix against the truth: whether it used a wrong reflector (as :func:`wrong_association`),
-    the scan's biased returns, whether the fix used one (:func:`used_biased`), the false returns
-    and how many of them the fix used (``clean`` empty: every return clean)."""
+def _score_fix(truth: np.ndarray, clean: np.ndarray, det: np.ndarray, refl: np.ndarray, plan: np.ndarray
+               ) -> tuple[int, int, int, int, int]:
+    """A fix against the truth, from its matches (detection ``det[t]`` on reflector ``refl[t]``;
+    ``truth``: world index per detection, -1 false; ``plan``: world -> plan index, -1 none):
+    whether it used a detection for a reflector other than the one that made it, the scan's
+    biased returns, whether the fix used one, the false returns and how many the fix used
+    (``clean`` empty: every return clean)."""
     wrong = 0
     used_b = 0
     used_false = 0
@@ -345,15 +317,6 @@ def _score_track(truth: np.ndarray, clean: np.ndarray, det: np.ndarray, refl: np
         if truth[t] < 0:
             n_false += 1
     return wrong, biased, used_b, n_false, used_false
-
-
-def used_biased(clean: np.ndarray, fix: Any) -> bool:
-    """Whether ``fix`` used a detection the lidar returned biased (``clean`` False: truth)."""
-    if type(fix) is TrackFix:
-        flags = clean.tolist()
-        return any(not flags[d] for d in fix.detections)
-    assoc = np.asarray(fix.assoc)
-    return bool(len(assoc) == len(clean) and np.any((assoc >= 0) & ~clean))
 
 
 def outside_3sigma(ex: float, ey: float, cov: tuple[float, ...]) -> bool:

@@ -78,16 +78,12 @@ class Pool:
 
     def reserve(self, n: int) -> tuple[NDArray[np.float64], int]:
         """The buffer and the position of the next number, with at least ``n`` numbers from there
-        (for a compiled caller that takes some of them and then calls :meth:`advance`)."""
+        (for a compiled caller that takes some of them and moves the position past them)."""
         if self._i + n > len(self._buf):
             rest = self._buf[self._i:]
             self._buf = np.concatenate([rest, self._draw(max(self._block, n))])
             self._i = 0
         return self._buf, self._i
-
-    def advance(self, n: int) -> None:
-        """Mark ``n`` numbers after :meth:`reserve`'s position as taken."""
-        self._i += n
 
     def one(self) -> float:
         """The next number as a Python float (what ``float(take(1)[0])`` gives, cheaper)."""
