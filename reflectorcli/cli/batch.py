@@ -15,6 +15,7 @@ from .common import (
     EXIT_INTERRUPT,
     EXIT_OK,
     app,
+    check_plot,
     check_writable,
     emit_json,
     err,
@@ -78,11 +79,7 @@ def batch_cmd(
         if scheme is not None and scheme not in (Scheme.LIMIT, Scheme.PID):
             raise UsageError(f"batch runs the limit or pid scheme, not '{scheme.value}'", hint="use limit or pid")
         check_writable(output, "run table")
-        if plot is not None:
-            from ..report.plots import check_plot_path  # matplotlib only when drawing
-
-            check_plot_path(plot)
-            check_writable(plot, "plot")
+        check_plot(plot)
         chosen = study_levels(study.value, parse_levels(levels)) if study is not None else None
         if levels is not None and study is None:
             raise UsageError("--levels needs --study")

@@ -12,7 +12,7 @@ from ..errors import UsageError
 from .common import (
     EXIT_FAIL,
     app,
-    check_writable,
+    check_plot,
     emit_json,
     err,
     handled,
@@ -75,10 +75,7 @@ def check_cmd(
         from reflectorcli.planning.placement import generate_layout
 
         if plot is not None:
-            from ..report.plots import check_plot_path  # matplotlib only when drawing
-
-            check_plot_path(plot)
-            check_writable(plot, "plot")
+            check_plot(plot)
             refuse_clobber([("plot", plot)], [map_file, layout_file])
         if step_m is not None and not step_m > 0:
             raise UsageError("--step-m must be positive")

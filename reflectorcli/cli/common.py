@@ -125,6 +125,16 @@ def refuse_clobber(outputs: list[tuple[str, Path | None]], inputs: list[Path | s
                 raise UsageError(f"the {w1} and the {w2} are the same file '{p1}'", hint="give each output its own name")
 
 
+def check_plot(plot: Path | None) -> None:
+    """A ``--plot`` file's format and folder checked before any work (matplotlib only when drawing)."""
+    if plot is None:
+        return
+    from ..report.plots import check_plot_path
+
+    check_plot_path(plot)
+    check_writable(plot, "plot")
+
+
 def check_writable(path: Path | None, what: str = "output") -> None:
     """Fail with exit 2 before any work when ``path`` cannot be written."""
     if path is None:

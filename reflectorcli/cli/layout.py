@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import app, check_writable, emit_json, handled, out, refuse_clobber
+from .common import app, check_plot, check_writable, emit_json, handled, out, refuse_clobber
 
 
 @app.command("layout")
@@ -34,11 +34,7 @@ def layout_cmd(
         from reflectorcli.planning.placement import generate_layout
 
         check_writable(output, "layout file")
-        if plot is not None:
-            from ..report.plots import check_plot_path  # matplotlib only when drawing
-
-            check_plot_path(plot)
-            check_writable(plot, "plot")
+        check_plot(plot)
         refuse_clobber([("layout file", output), ("plot", plot)], [map_file])
         t0 = time.perf_counter()
         topo = load_map(map_file)

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from .common import EXIT_FAIL, app, check_writable, emit_json, handled, out, refuse_clobber
+from .common import EXIT_FAIL, app, check_plot, check_writable, emit_json, handled, out, refuse_clobber
 
 
 @app.command("map-reflectors")
@@ -52,11 +52,7 @@ def map_reflectors_cmd(
         from .progress import StageProgress
 
         check_writable(output, "as-built layout")
-        if plot is not None:
-            from ..report.plots import check_plot_path
-
-            check_plot_path(plot)
-            check_writable(plot, "plot")
+        check_plot(plot)
         refuse_clobber([("as-built layout", output), ("plot", plot)], [bag, map_file, plan_file])
         pose0 = None
         if start is not None:

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import EXIT_FAIL, app, check_writable, emit_json, err, handled, out, refuse_clobber
+from .common import EXIT_FAIL, app, check_plot, check_writable, emit_json, err, handled, out, refuse_clobber
 from .progress import StageProgress
 
 __all__ = ["optimize_cmd"]
@@ -51,11 +51,7 @@ def optimize_cmd(
         from reflectorcli.optimize import Settings, optimize_layout, write_optimized
 
         check_writable(output, "layout file")
-        if plot is not None:
-            from ..report.plots import check_plot_path
-
-            check_plot_path(plot)
-            check_writable(plot, "plot")
+        check_plot(plot)
         refuse_clobber([("layout file", output), ("plot", plot)], [map_file])
         if min_ahead > min_total:
             raise UsageError(f"--min-ahead {min_ahead} is more than --min-total {min_total}",

@@ -12,6 +12,7 @@ from reflectorcli.model.scheme import Scheme
 from .common import (
     EXIT_FAIL,
     app,
+    check_plot,
     check_writable,
     emit_json,
     handled,
@@ -53,11 +54,7 @@ def run_cmd(
         from ..sim import load_mission, simulate
 
         check_writable(trace, "trace")
-        if plot is not None:
-            from ..report.plots import check_plot_path
-
-            check_plot_path(plot)
-            check_writable(plot, "plot")
+        check_plot(plot)
         refuse_clobber([("trace", trace), ("plot", plot)], [mission_file])
         mission = load_mission(mission_file)
         refuse_clobber([("trace", trace), ("plot", plot)], list(mission.input_files))
