@@ -76,12 +76,14 @@ def _build(node: yaml.Node, loc: Path_, lines: dict[Path_, int], issues: list[Is
 
 
 def _check_expansion(root: yaml.Node, file: str) -> None:
-    """Refuse a document whose aliases expand to more than :data:`MAX_YAML_VALUES` values.
+    """Refuse a document whose aliases expand to more than :data:`MAX_YAML_VALUES` values, or
+    refer to themselves (``roads: &a [*a]`` would expand without end).
 
     The size of every node is counted once (memoised by identity), so the check costs the size
     of the document as written, not as expanded.
     """
     size: dict[int, int] = {}
+    open_: set[int] = set()  # nodes whose children are being counted: meeting one again is a cycle
     first_alias: list[yaml.Node] = []
     stack: list[tuple[yaml.Node, bool]] = [(root, False)]
     while stack:
@@ -89,12 +91,19 @@ def _check_expansion(root: yaml.Node, file: str) -> None:
         key = id(node)
         if done:
             children = _children(node)
-            size[key] = 1 + sum(size[id(c)] for c in children)
+            size[key] = min(1 + sum(size[id(c)] for c in children), MAX_YAML_VALUES + 1)
+            open_.discard(key)
             continue
         if key in size:
             continue
+        open_.add(key)
         stack.append((node, True))
         for c in _children(node):
+            if id(c) in open_:
+                raise InputError.single(
+                    file, "YAML alias refers to the value that holds it (a recursive alias expands without end)",
+                    line=c.start_mark.line + 1,
+                    hint="an alias (*name) may only repeat a value defined before and outside it (&name)")
             if id(c) in size:
                 first_alias.append(c)
             else:
@@ -103,7 +112,7 @@ def _check_expansion(root: yaml.Node, file: str) -> None:
     if total > MAX_YAML_VALUES:
         where = min(first_alias, key=lambda n: n.start_mark.line) if first_alias else root
         raise InputError.single(
-            file, f"YAML aliases expand to {total:,} values, more than the {MAX_YAML_VALUES:,} a file may hold "
+            file, f"YAML aliases expand to more than the {MAX_YAML_VALUES:,} values a file may hold "
                   "(the anchor on this line is the first one repeated)",
             line=where.start_mark.line + 1,
             hint="write the values out, or use fewer nested aliases (&anchor / *alias)")
