@@ -19,7 +19,7 @@ import typer
 from ..errors import ExitCode, InputError, UsageError
 
 __all__ = ["app", "out", "err", "handled", "emit_json", "check_writable", "EXIT_OK", "EXIT_FAIL",
-           "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPT", "parse_levels", "refuse_clobber"]
+           "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPT", "parse_levels", "refuse_clobber", "output_kind"]
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_BUG, EXIT_INTERRUPT = ExitCode.OK, ExitCode.FAIL, ExitCode.INPUT, ExitCode.BUG, ExitCode.INTERRUPT
 
@@ -114,15 +114,22 @@ def emit_json(obj: Any) -> None:
 
 def refuse_clobber(outputs: list[tuple[str, Path | None]], inputs: list[Path | str | None]) -> None:
     """Exit 2 before any work when an output is one of the command's inputs (symlinks and hard
-    links included) or two outputs are the same file."""
-    from ..io.files import refuse_overwrite, same_file
+    links included) or a file inside an input folder (a bag), or two outputs are the same file
+    or one lies inside the other (a trace inside the bag folder being written)."""
+    from ..io.files import check_input_path, inside, refuse_overwrite, same_file
 
+    for src in inputs:
+        if src is not None:
+            check_input_path(src)
     refuse_overwrite(outputs, inputs)
     given = [(w, p) for w, p in outputs if p is not None]
     for i, (w1, p1) in enumerate(given):
         for w2, p2 in given[i + 1:]:
             if same_file(p1, p2):
                 raise UsageError(f"the {w1} and the {w2} are the same file '{p1}'", hint="give each output its own name")
+            for (wa, pa), (wb, pb) in (((w1, p1), (w2, p2)), ((w2, p2), (w1, p1))):
+                if inside(pa, pb):
+                    raise UsageError(f"the {wa} '{pa}' is inside the {wb} '{pb}'", hint="give each output its own place")
 
 
 def check_plot(plot: Path | None) -> None:
@@ -135,20 +142,29 @@ def check_plot(plot: Path | None) -> None:
     check_writable(plot, "plot")
 
 
-def check_writable(path: Path | None, what: str = "output") -> None:
-    """Fail with exit 2 before any work when ``path`` cannot be written."""
+#: The kind of file (:data:`reflectorcli.io.files.OUTPUT_KINDS`) each output is, by its name in
+#: messages, else by its suffix: an existing file of another kind is never replaced.
+_KIND_BY_WHAT = {"trace": "csv", "run table": "csv", "run log": "csv", "map file": "map", "tuned mission": "mission",
+                 "layout file": "layout", "as-built layout": "layout"}
+_KIND_BY_SUFFIX = {".csv": "csv", ".svg": "svg", ".png": "png", ".pdf": "pdf", ".html": "html", ".htm": "html",
+                   ".dxf": "dxf", ".imk": "text", ".json": "json", ".geojson": "json", ".xml": "text", ".bag": "ros1 bag"}
+
+
+def output_kind(path: Path, what: str) -> str | None:
+    """The kind of file the output ``what`` at ``path`` is (None: not checked)."""
+    return _KIND_BY_WHAT.get(what) or _KIND_BY_SUFFIX.get(path.suffix.lower())
+
+
+def check_writable(path: Path | None, what: str = "output", kind: str | None = None, *, folder: bool = False) -> None:
+    """The output rule, before any work (exit 2 otherwise): ``path`` can be written as ``what``;
+    a missing parent folder is created by the write (every output alike); over-long names,
+    symlink loops and an existing file of another kind are refused
+    (:func:`reflectorcli.io.files.check_output`)."""
     if path is None:
         return
-    if path.exists() and path.is_dir():
-        raise UsageError(f"{what} '{path}' is a directory", hint="give a file name")
-    parent = path.parent if str(path.parent) else Path(".")
-    probe = parent
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
-        raise UsageError(f"cannot write {what} '{path}': '{probe}' is not a writable directory")
-    if path.exists() and not os.access(path, os.W_OK):
-        raise UsageError(f"cannot write {what} '{path}': permission denied")
+    from ..io.files import check_output
+
+    check_output(path, what, kind or output_kind(path, what), folder=folder)
 
 
 def parse_levels(text: str | None, option: str = "--levels") -> list[float] | None:

@@ -9,7 +9,7 @@ from typing import Annotated, Any, Optional
 import typer
 
 from ..errors import UsageError
-from .common import EXIT_FAIL, app, check_writable, emit_json, err, handled, out
+from .common import EXIT_FAIL, app, check_writable, emit_json, err, handled, out, refuse_clobber
 
 __all__ = ["import_dxf_cmd"]
 
@@ -73,6 +73,7 @@ def import_dxf_cmd(
         if output.exists() and plan.exists() and output.resolve() == plan.resolve():
             raise UsageError("the map file would overwrite the drawing", hint="give another -o")
         check_writable(output, "map file")
+        refuse_clobber([("map file", output)], [plan])
         opts = ImportOptions(
             grid_m=grid_m, obstacles=parse_obstacles(obstacles) if obstacles else None, roads=roads,
             references=references, units=units.lower() if units else None,

@@ -37,8 +37,9 @@ def run_cmd(
     bag: Annotated[Optional[Path], typer.Option("--bag", metavar="DIR",
                                                 help="Write the run as a ROS bag: /scan (rendered beam by beam from the "
                                                      "world), /odom, /imu, /ground_truth, /tf.")] = None,
-    bag_format: Annotated[str, typer.Option("--bag-format", metavar="ros2|ros1",
-                                            help="ros2: DIR is the bag directory; ros1: a .bag file.")] = "ros2",
+    bag_format: Annotated[Optional[str], typer.Option("--bag-format", metavar="ros2|ros1",
+                                            help="ros2: DIR is the bag directory; ros1: a .bag file "
+                                                 "(default: ros1 when --bag ends in .bag, else ros2).")] = None,
     bag_storage: Annotated[str, typer.Option("--bag-storage", metavar="sqlite3|mcap",
                                              help="Storage of a ROS 2 bag.")] = "sqlite3",
 ) -> None:
@@ -53,22 +54,29 @@ def run_cmd(
     with handled():
         from ..sim import load_mission, simulate
 
+        from ..errors import UsageError
+        from ..io.bagwriter import FORMATS, STORAGES, bag_target, check_target
+
+        if bag_format is None:
+            bag_format = "ros1" if bag is not None and bag.suffix == ".bag" else "ros2"
+        if bag_format not in FORMATS or bag_storage not in STORAGES:
+            raise UsageError(f"unknown --bag-format '{bag_format}' or --bag-storage '{bag_storage}'",
+                             hint="--bag-format ros2|ros1, --bag-storage sqlite3|mcap")
+        bag_out = bag_target(bag, bag_format) if bag is not None else None
         check_writable(trace, "trace")
         check_plot(plot)
-        refuse_clobber([("trace", trace), ("plot", plot)], [mission_file])
+        check_writable(bag_out, "bag", "ros1 bag" if bag_format == "ros1" else None, folder=bag_format == "ros2")
+        if bag_out is not None:
+            check_target(bag_out, bag_format)
+        outputs = [("trace", trace), ("plot", plot), ("bag", bag_out)]
+        refuse_clobber(outputs, [mission_file])
         mission = load_mission(mission_file)
-        refuse_clobber([("trace", trace), ("plot", plot)], list(mission.input_files))
+        refuse_clobber(outputs, list(mission.input_files))
         note_first_compile()
         if bag is not None:  # the run as a ROS bag (sim.recording, io.bagwriter)
-            from ..errors import UsageError
-            from ..io.bagwriter import FORMATS, STORAGES, bag_target
             from ..sim.recording import record_run
             from .progress import StageProgress
 
-            if bag_format not in FORMATS or bag_storage not in STORAGES:
-                raise UsageError(f"unknown --bag-format '{bag_format}' or --bag-storage '{bag_storage}'",
-                                 hint="--bag-format ros2|ros1, --bag-storage sqlite3|mcap")
-            refuse_clobber([("bag", bag_target(bag, bag_format))], list(mission.input_files))
             stage = StageProgress("bag")
             result, bag_path = record_run(mission, bag, fmt=bag_format, storage=bag_storage, seed=seed, scheme=None if scheme is None else scheme.value,
                                           record_trace=trace is not None or plot is not None,

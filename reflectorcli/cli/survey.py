@@ -115,6 +115,7 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
         raise UsageError("no output directory", hint="add -o DIR")
     if output_dir.exists() and not output_dir.is_dir():
         raise UsageError(f"output directory '{output_dir}' is a file")
+    check_writable(output_dir, "output directory", folder=True)
     for fmt in wanted:
         check_writable(output_dir / survey_file_name(plan.map_name, fmt), f"{fmt} sheet")
     refuse_clobber([(f"{fmt} sheet", output_dir / survey_file_name(plan.map_name, fmt)) for fmt in wanted], inputs)

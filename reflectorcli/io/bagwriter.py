@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from reflectorcli.errors import UsageError
 
-__all__ = ["BagStreams", "FORMATS", "STORAGES", "TOPICS", "bag_target", "write_bag"]
+__all__ = ["BagStreams", "FORMATS", "STORAGES", "TOPICS", "bag_target", "check_target", "write_bag"]
 
 FORMATS = ("ros2", "ros1")
 STORAGES = ("sqlite3", "mcap")
@@ -70,16 +70,32 @@ def bag_target(path: str | os.PathLike[str], fmt: str) -> Path:
     return p
 
 
-def _check_target(p: Path, fmt: str) -> None:
+def check_target(p: Path, fmt: str) -> None:
+    """Refuse, before any work, a bag target that is not a bag of ``fmt``: an existing folder
+    that is not a ROS 2 bag, a file that is not a ROS 1 bag (``#ROSBAG V2.0``). A missing parent
+    folder is created by :func:`write_bag`, as for every output."""
     if not p.exists():
-        if not p.parent.exists():
-            raise UsageError(f"cannot write the bag: folder {p.parent} does not exist")
         return
-    is_bag = (p.is_dir() and (p / "metadata.yaml").is_file()) if fmt == "ros2" else p.is_file()
+    if fmt == "ros2":
+        is_bag = p.is_dir() and (p / "metadata.yaml").is_file()
+    else:
+        is_bag = p.is_file() and (p.stat().st_size == 0 or _ros1_magic(p))
     if not is_bag:
-        what = "a directory that is not a ROS 2 bag" if p.is_dir() else "a file that is not a ROS 2 bag directory"
-        raise UsageError(f"--bag {p} exists and is {what if fmt == 'ros2' else 'a directory'}; not overwriting it",
+        what = ("a directory that is not a ROS 2 bag" if p.is_dir() else "a file that is not a ROS 2 bag directory") \
+            if fmt == "ros2" else ("a directory" if p.is_dir() else "a file that is not a ROS 1 bag")
+        raise UsageError(f"--bag {p} exists and is {what}; not overwriting it",
                          hint="give a new path (an existing bag of the same format is replaced)")
+
+
+def _ros1_magic(p: Path) -> bool:
+    try:
+        with open(p, "rb") as fh:
+            return fh.read(13) == b"#ROSBAG V2.0\n"
+    except OSError:
+        return False
+
+
+_check_target = check_target
 
 
 def _time(ts: Any, t: float) -> Any:
@@ -99,6 +115,7 @@ def write_bag(path: str | os.PathLike[str], streams: BagStreams, *, fmt: Literal
         raise UsageError(f"unknown bag storage '{storage}'", hint="use sqlite3 or mcap")
     target = bag_target(path, fmt)
     _check_target(target, fmt)
+    target.parent.mkdir(parents=True, exist_ok=True)
     tmp_dir = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     tmp = tmp_dir / target.name
     try:

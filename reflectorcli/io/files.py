@@ -12,12 +12,13 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from reflectorcli.errors import InputError, UsageError
 
-__all__ = ["SIZE_CAPS", "check_size", "read_bytes", "read_text", "atomic_write", "refuse_overwrite", "same_file"]
+__all__ = ["SIZE_CAPS", "OUTPUT_KINDS", "check_size", "read_bytes", "read_text", "atomic_write", "refuse_overwrite",
+           "same_file", "check_output", "inside"]
 
 _MB = 1 << 20
 #: Largest input accepted per kind of file, bytes. Sized far above any real site (the
@@ -31,9 +32,14 @@ SIZE_CAPS: dict[str, int] = {
     "measured positions file": 64 * _MB,
     "CSV log": 1024 * _MB,
     "log": 16 * 1024 * _MB,
+    "bag": 16 * 1024 * _MB,
     "DXF drawing": 256 * _MB,
     "file": 64 * _MB,
 }
+
+
+#: The files of a ROS 2 bag folder that hold its messages.
+_BAG_FILES = (".db3", ".mcap", ".zstd")
 
 
 def _cap(what: str) -> int:
@@ -54,8 +60,8 @@ def check_size(path: str | os.PathLike[str], what: str = "file") -> int:
         raise InputError.single(file, f"{what} not found", hint="check the path") from None
     except OSError as exc:
         raise InputError.single(file, f"cannot read: {exc.strerror}") from None
-    if p.is_dir():
-        size = sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+    if p.is_dir():  # a ROS 2 bag: its message files (other files in the folder are not read)
+        size = sum(f.stat().st_size for f in p.iterdir() if f.suffix in _BAG_FILES and f.is_file())
     else:
         size = st.st_size
     cap = _cap(what)
@@ -101,13 +107,23 @@ def same_file(a: str | os.PathLike[str], b: str | os.PathLike[str]) -> bool:
         if pa.resolve() == pb.resolve():
             return True
         return pa.exists() and pb.exists() and os.path.samefile(pa, pb)
-    except OSError:
+    except (OSError, RuntimeError):  # RuntimeError: a symlink loop (check_output reports it)
         return False
+
+
+def inside(path: str | os.PathLike[str], folder: str | os.PathLike[str]) -> bool:
+    """``path`` resolves to a file inside the directory ``folder`` (at any depth, symlinks followed)."""
+    try:
+        p, f = Path(path).resolve(), Path(folder).resolve()
+    except (OSError, RuntimeError):
+        return False
+    return p != f and f in p.parents
 
 
 def refuse_overwrite(outputs: Iterable[tuple[str, str | os.PathLike[str] | None]],
                      inputs: Iterable[str | os.PathLike[str] | None]) -> None:
-    """:class:`UsageError` (exit 2) when an output ``(what, path)`` is one of the ``inputs``."""
+    """:class:`UsageError` (exit 2) when an output ``(what, path)`` is one of the ``inputs``, or
+    a file inside an input folder (a ROS 2 bag, a survey folder)."""
     ins = [Path(p) for p in inputs if p is not None]
     for what, out in outputs:
         if out is None:
@@ -116,6 +132,122 @@ def refuse_overwrite(outputs: Iterable[tuple[str, str | os.PathLike[str] | None]
             if same_file(out, src):
                 raise UsageError(f"{what} '{out}' is the input file '{src}': writing it would destroy it",
                                  hint="give the output another name")
+            if src.is_dir() and inside(out, src):
+                raise UsageError(f"{what} '{out}' is inside the input folder '{src}': writing it would change "
+                                 "that input", hint="write the output outside the folder")
+
+
+#: The longest file name (one path component) and path the tool writes: the usual Linux and
+#: macOS limits (NAME_MAX, PATH_MAX), so an over-long name is a located error before any work.
+NAME_MAX, PATH_MAX = 255, 4096
+
+
+def _is_text(head: bytes) -> bool:
+    if b"\0" in head:
+        return False
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError as exc:  # a multi-byte character cut at the end of the head is fine
+        return exc.start >= len(head) - 3
+    return True
+
+
+def _yaml_with(*keys: bytes) -> Callable[[bytes], bool]:
+    def sniff(head: bytes) -> bool:
+        lines = head.splitlines()
+        return _is_text(head) and any(line.startswith(k) for line in lines for k in keys)
+    return sniff
+
+
+def _csv(head: bytes) -> bool:
+    first = head.split(b"\n", 1)[0]
+    return _is_text(head) and b"," in first
+
+
+#: What an existing file must look like (its first 64 kB) to be replaced by an output of that
+#: kind: an output never replaces a file of another kind (a map, a drawing, a bag, notes).
+#: Empty files may always be replaced.
+OUTPUT_KINDS: dict[str, Callable[[bytes], bool]] = {
+    "layout": lambda h: _is_text(h) and b"kind: reflectorcli/layout" in h,
+    "map": _yaml_with(b"roads:", b"grid:", b"name:"),
+    "mission": _yaml_with(b"map:", b"name:"),
+    "csv": _csv,
+    "svg": lambda h: _is_text(h) and (b"<svg" in h or h.lstrip().startswith(b"<?xml")),
+    "png": lambda h: h.startswith(b"\x89PNG\r\n\x1a\n"),
+    "pdf": lambda h: h.startswith(b"%PDF"),
+    "html": lambda h: _is_text(h) and h.lstrip()[:15].lower().startswith((b"<!doctype html", b"<html")),
+    "dxf": lambda h: _is_text(h) and h.lstrip().startswith(b"0") and b"SECTION" in h[:64],
+    "text": _is_text,
+    "json": lambda h: _is_text(h) and h.lstrip()[:1] in (b"{", b"["),
+    "ros1 bag": lambda h: h.startswith(b"#ROSBAG V2.0"),
+}
+
+
+def _check_name(path: Path, what: str) -> None:
+    text = os.fspath(path)
+    long = next((part for part in path.parts if len(os.fsencode(part)) > NAME_MAX), None)
+    if long is not None:
+        raise UsageError(f"{what} '{text[:60]}...': a name in the path is {len(os.fsencode(long)):,} bytes long, "
+                         f"more than the {NAME_MAX} a file system allows", hint="give a shorter name")
+    if len(os.fsencode(text)) > PATH_MAX:
+        raise UsageError(f"{what} '{text[:60]}...': the path is {len(os.fsencode(text)):,} bytes long, "
+                         f"more than the {PATH_MAX:,} a file system allows", hint="give a shorter path")
+
+
+def check_input_path(path: str | os.PathLike[str], what: str = "input") -> None:
+    """:class:`UsageError` for an input path that no file system can open: over-long names and
+    symlink loops (before the command reads anything)."""
+    p = Path(path)
+    _check_name(p, what)
+    try:
+        p.resolve()
+    except RuntimeError:
+        raise UsageError(f"{what} '{p}' is a symbolic link loop", hint="check the link with `ls -l`") from None
+
+
+def check_output(path: str | os.PathLike[str], what: str = "output", kind: str | None = None, *,
+                 folder: bool = False) -> None:
+    """The output rule, applied before any work: :class:`UsageError` (exit 2) when ``path``
+    cannot be written as ``what``.
+
+    - an over-long name or path, a symbolic link loop;
+    - a directory where a file goes (``folder=False``) or a file where a folder goes;
+    - a missing parent folder that cannot be made: the nearest existing ancestor is not a
+      writable directory (missing folders are created by the write, for every output alike);
+    - an existing file that is not of ``kind`` (:data:`OUTPUT_KINDS`; empty files excepted).
+    """
+    p = Path(path)
+    _check_name(p, what)
+    try:
+        p.resolve()
+    except RuntimeError:
+        raise UsageError(f"{what} '{p}' is a symbolic link loop", hint="remove the link or give another name") from None
+    if p.is_symlink() and not p.exists():
+        raise UsageError(f"{what} '{p}' is a symbolic link to nowhere", hint="remove the link or give another name")
+    if p.exists():
+        if p.is_dir() and not folder:
+            raise UsageError(f"{what} '{p}' is a directory", hint="give a file name")
+        if not p.is_dir() and folder:
+            raise UsageError(f"{what} '{p}' is a file, not a folder", hint="give a new or existing folder")
+        if not os.access(p, os.W_OK):
+            raise UsageError(f"cannot write {what} '{p}': permission denied")
+        if not p.is_dir() and kind is not None and kind in OUTPUT_KINDS:
+            try:
+                with open(p, "rb") as fh:
+                    head = fh.read(65536)
+            except OSError as exc:
+                raise UsageError(f"cannot write {what} '{p}': {exc.strerror}") from None
+            if head and not OUTPUT_KINDS[kind](head):
+                raise UsageError(f"{what} '{p}' exists and is not a {kind} file; not replacing it",
+                                 hint=f"give a new name (an existing {kind} file is replaced)")
+    probe = p.parent if str(p.parent) else Path(".")
+    while not probe.exists() and not probe.is_symlink() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UsageError(f"cannot write {what} '{p}': '{probe}' is a file, not a folder",
+                         hint="give a path whose folders are folders")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise UsageError(f"cannot write {what} '{p}': folder '{probe}' is not writable")
 
 
 def atomic_write(path: str | os.PathLike[str], content: str | bytes) -> None:
