@@ -83,7 +83,7 @@ def batch_cmd(
         chosen = study_levels(study.value, parse_levels(levels)) if study is not None else None
         if levels is not None and study is None:
             raise UsageError("--levels needs --study")
-        refuse_clobber([("run table", output), ("plot", plot)], [mission_file])
+        refuse_clobber([("run table", output), ("plot", plot)], [mission_file], final=False)
         mission = load_mission(mission_file)
         note_first_compile()
         refuse_clobber([("run table", output), ("plot", plot)], list(mission.input_files))

@@ -112,11 +112,13 @@ def emit_json(obj: Any) -> None:
     sys.stdout.flush()
 
 
-def refuse_clobber(outputs: list[tuple[str, Path | None]], inputs: list[Path | str | None]) -> None:
+def refuse_clobber(outputs: list[tuple[str, Path | None]], inputs: list[Path | str | None], *,
+                   final: bool = True) -> None:
     """Exit 2 before any work when an output is one of the command's inputs (symlinks and hard
     links included) or a file inside an input folder (a bag), or two outputs are the same file
-    or one lies inside the other (a trace inside the bag folder being written)."""
-    from ..io.files import check_input_path, inside, refuse_overwrite, same_file
+    or one lies inside the other (a trace inside the bag folder being written); with ``final``
+    (the inputs are all known), also when an output exists as a file of another kind."""
+    from ..io.files import check_input_path, check_kind, inside, refuse_overwrite, same_file
 
     for src in inputs:
         if src is not None:
@@ -130,6 +132,10 @@ def refuse_clobber(outputs: list[tuple[str, Path | None]], inputs: list[Path | s
             for (wa, pa), (wb, pb) in (((w1, p1), (w2, p2)), ((w2, p2), (w1, p1))):
                 if inside(pa, pb):
                     raise UsageError(f"the {wa} '{pa}' is inside the {wb} '{pb}'", hint="give each output its own place")
+    for what, path in given if final else ():  # last: an input named as an output is told as such, not as a file of another kind
+        kind = output_kind(Path(path), what)
+        if kind is not None:
+            check_kind(path, what, kind)
 
 
 def check_plot(plot: Path | None) -> None:
@@ -158,13 +164,13 @@ def output_kind(path: Path, what: str) -> str | None:
 def check_writable(path: Path | None, what: str = "output", kind: str | None = None, *, folder: bool = False) -> None:
     """The output rule, before any work (exit 2 otherwise): ``path`` can be written as ``what``;
     a missing parent folder is created by the write (every output alike); over-long names,
-    symlink loops and an existing file of another kind are refused
-    (:func:`reflectorcli.io.files.check_output`)."""
+    symlink loops are refused (:func:`reflectorcli.io.files.check_output`); an existing file of
+    another kind by :func:`refuse_clobber`, after the inputs (or here when ``kind`` is given)."""
     if path is None:
         return
     from ..io.files import check_output
 
-    check_output(path, what, kind or output_kind(path, what), folder=folder)
+    check_output(path, what, kind, folder=folder)
 
 
 def parse_levels(text: str | None, option: str = "--levels") -> list[float] | None:

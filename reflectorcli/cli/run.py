@@ -69,7 +69,7 @@ def run_cmd(
         if bag_out is not None:
             check_target(bag_out, bag_format)
         outputs = [("trace", trace), ("plot", plot), ("bag", bag_out)]
-        refuse_clobber(outputs, [mission_file])
+        refuse_clobber(outputs, [mission_file], final=False)
         mission = load_mission(mission_file)
         refuse_clobber(outputs, list(mission.input_files))
         note_first_compile()

@@ -69,7 +69,7 @@ def tune_cmd(
 
         check_writable(output, "tuned mission")
         check_writable(log, "run log")
-        refuse_clobber([("tuned mission", output), ("run log", log)], [mission_file])
+        refuse_clobber([("tuned mission", output), ("run log", log)], [mission_file], final=False)
         from reflectorcli.studies.tuning import LADDERS
 
         ladders = dict(LADDERS)

@@ -18,7 +18,7 @@ from pathlib import Path
 from reflectorcli.errors import InputError, UsageError
 
 __all__ = ["SIZE_CAPS", "OUTPUT_KINDS", "check_size", "read_bytes", "read_text", "atomic_write", "refuse_overwrite",
-           "same_file", "check_output", "inside"]
+           "same_file", "check_output", "check_kind", "check_input_path", "inside"]
 
 _MB = 1 << 20
 #: Largest input accepted per kind of file, bytes. Sized far above any real site (the
@@ -205,6 +205,22 @@ def check_input_path(path: str | os.PathLike[str], what: str = "input") -> None:
         raise UsageError(f"{what} '{p}' is a symbolic link loop", hint="check the link with `ls -l`") from None
 
 
+def check_kind(path: str | os.PathLike[str], what: str, kind: str) -> None:
+    """:class:`UsageError` when ``path`` is an existing, non-empty file that is not of ``kind``
+    (:data:`OUTPUT_KINDS`): an output replaces only a file of the kind it writes."""
+    p = Path(path)
+    if kind not in OUTPUT_KINDS or not p.is_file():
+        return
+    try:
+        with open(p, "rb") as fh:
+            head = fh.read(65536)
+    except OSError as exc:
+        raise UsageError(f"cannot write {what} '{p}': {exc.strerror}") from None
+    if head and not OUTPUT_KINDS[kind](head):
+        raise UsageError(f"{what} '{p}' exists and is not a {kind} file; not replacing it",
+                         hint=f"give a new name (an existing {kind} file is replaced)")
+
+
 def check_output(path: str | os.PathLike[str], what: str = "output", kind: str | None = None, *,
                  folder: bool = False) -> None:
     """The output rule, applied before any work: :class:`UsageError` (exit 2) when ``path``
@@ -231,15 +247,8 @@ def check_output(path: str | os.PathLike[str], what: str = "output", kind: str |
             raise UsageError(f"{what} '{p}' is a file, not a folder", hint="give a new or existing folder")
         if not os.access(p, os.W_OK):
             raise UsageError(f"cannot write {what} '{p}': permission denied")
-        if not p.is_dir() and kind is not None and kind in OUTPUT_KINDS:
-            try:
-                with open(p, "rb") as fh:
-                    head = fh.read(65536)
-            except OSError as exc:
-                raise UsageError(f"cannot write {what} '{p}': {exc.strerror}") from None
-            if head and not OUTPUT_KINDS[kind](head):
-                raise UsageError(f"{what} '{p}' exists and is not a {kind} file; not replacing it",
-                                 hint=f"give a new name (an existing {kind} file is replaced)")
+        if kind is not None:
+            check_kind(p, what, kind)
     probe = p.parent if str(p.parent) else Path(".")
     while not probe.exists() and not probe.is_symlink() and probe != probe.parent:
         probe = probe.parent
