@@ -83,6 +83,9 @@ def check_cmd(
         progress = StageProgress("checking coverage")  # the clock runs from here: loading counts too
         try:
             topo = load_map(map_file)
+            from reflectorcli.model.budget import refuse_exact_lidar
+
+            refuse_exact_lidar(topo.lidar, topo.marked, topo.source, "check")
             progress("layout", 0.0)
             if layout_file is not None:
                 lay = load_layout(layout_file)

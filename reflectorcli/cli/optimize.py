@@ -61,6 +61,9 @@ def optimize_cmd(
         progress = StageProgress("optimizing")
         try:
             topo = load_map(map_file)
+            from reflectorcli.model.budget import refuse_exact_lidar
+
+            refuse_exact_lidar(topo.lidar, topo.marked, topo.source, "optimize")
             res = optimize_layout(topo, settings, progress=progress,
                                   log=None if json_out else (lambda text: err.print(f"[dim]{text}[/]")))
         finally:

@@ -86,6 +86,14 @@ def expand_mounts(mounts: Sequence[Any], obstacles: Sequence[Any], road_lines: S
         _, q = nearest_points(shapely.Point(x, y), roads)
         return math.atan2(q.y - y, q.x - x)
 
+    from reflectorcli.model import budget
+
+    total = 0.0
+    for mi, m in enumerate(mounts):  # counted before any is expanded
+        if m is not None:
+            total += 1.0 if m.at is not None else budget.count_polyline(m.points, float(m.pitch_m))
+            budget.refuse(marked, ("mounts", mi, "pitch_m") if m.at is None else ("mounts", mi),
+                          "mount candidates", total)
     out: list[MountSpot] = []
     for mi, m in enumerate(mounts):
         if m is None:

@@ -60,6 +60,35 @@ NonNegNum = Annotated[float, Strict(), Field(ge=0, allow_inf_nan=False)]
 #: float64 arithmetic (a fuzzed 1e308 would overflow the first squared distance).
 Coord = Annotated[float, Strict(), Field(ge=-MAX_COORD_M, le=MAX_COORD_M, allow_inf_nan=False)]
 Point = Annotated[list[Coord], Len(2, 2)]
+
+
+def Range(lo: float, hi: float, *, lo_open: bool = False) -> Any:
+    """A finite number within a stated physical range, ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``)."""
+    if lo_open:
+        return Annotated[float, Strict(), Field(gt=lo, le=hi, allow_inf_nan=False)]
+    return Annotated[float, Strict(), Field(ge=lo, le=hi, allow_inf_nan=False)]
+
+
+# Physical ranges of the map's numbers (issue 26): far beyond any site, never NaN, inf or 1e308.
+#: road widths, grid spacings: 1 cm to 100 m
+Spacing = Range(0.01, 100)
+Width = Range(0, 100, lo_open=True)
+#: a reflector's diameter or a tape's width: up to 2 m
+ReflectorSize = Range(0, 2, lo_open=True)
+#: mounting heights, setbacks: up to 20 m
+Height = Range(0, 20)
+Setback = Range(0, 10)
+#: ranges of a lidar: up to 1 km
+LidarRange = Range(0, 1000, lo_open=True)
+#: noise: 0 (exact) or a standard deviation below 1 m (range) or 10 degrees (bearing)
+RangeNoise = Annotated[float, Strict(), Field(ge=0, lt=1, allow_inf_nan=False)]
+BearingNoise = Annotated[float, Strict(), Field(ge=0, lt=10, allow_inf_nan=False)]
+#: the lidar ahead of (or behind) the vehicle's reference point: within 10 m
+MountOffset = Range(-10, 10)
+#: headings, facings: one turn either way
+Angle = Range(-360, 360)
+#: a candidate every pitch_m along a mount: 1 cm to 1 km
+Pitch = Range(0.01, 1000)
 #: Identifiers: letters, digits, ``_ . -``; must not start with a dot or dash.
 Id = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$", max_length=64)]
 #: A road-centring scheme's name (:class:`reflectorcli.model.scheme.Scheme`).
@@ -80,7 +109,7 @@ class Repeat(Strict_):
 
 
 class GridSpec(Strict_):
-    spacing_m: PosNum
+    spacing_m: Spacing  # type: ignore[valid-type]
     origin: Point = [0.0, 0.0]
 
 
@@ -93,7 +122,7 @@ class NodeSpec(Strict_):
 class RoadSpec(Strict_):
     id: Id
     points: Annotated[list[Point], Len(2, 10_000)]
-    width_m: PosNum | None = None
+    width_m: Width | None = None  # type: ignore[valid-type]
     repeat: Repeat | None = None
 
 
@@ -128,21 +157,21 @@ class ExtraReflectorSpec(Strict_):
     at: Point
     #: its own shape (default: the map's ``reflectors:`` section)
     type: ReflectorType | None = None
-    diameter_m: PosNum | None = None
-    width_m: PosNum | None = None
+    diameter_m: ReflectorSize | None = None  # type: ignore[valid-type]
+    width_m: ReflectorSize | None = None  # type: ignore[valid-type]
     #: a flat reflector's normal, degrees (0 = +x, counter-clockwise)
-    facing_deg: Num | None = None
+    facing_deg: Angle | None = None  # type: ignore[valid-type]
 
 
 class ReflectorSpec(Strict_):
-    diameter_m: PosNum = 0.08
-    height_m: NonNegNum = 0.2
-    setback_m: NonNegNum = 0.0
+    diameter_m: ReflectorSize = 0.08  # type: ignore[valid-type]
+    height_m: Height = 0.2  # type: ignore[valid-type]
+    setback_m: Setback = 0.0  # type: ignore[valid-type]
     omit: list[Point] = []
     extra: list[ExtraReflectorSpec] = []
     #: the default shape: ``cylinder`` (``diameter_m``) or ``flat`` (tape, ``width_m``, facing its road)
     type: ReflectorType = "cylinder"
-    width_m: PosNum | None = None
+    width_m: ReflectorSize | None = None  # type: ignore[valid-type]
     #: a flat reflector returns light only within this angle of its normal
     max_incidence_deg: Incidence = 60.0
 
@@ -163,39 +192,43 @@ class ReflectorSpec(Strict_):
 
 
 class LidarSpec(Strict_):
-    max_range_m: PosNum = 30.0
-    min_range_m: NonNegNum = 0.1
-    resolution_deg: PosNum = 0.25
-    range_noise_m: NonNegNum = 0.01
-    bearing_noise_deg: NonNegNum = 0.1
-    rate_hz: PosNum = 10.0
-    mount_x_m: Num = 0.3
+    max_range_m: LidarRange = 30.0  # type: ignore[valid-type]
+    min_range_m: Range(0, 100) = 0.1  # type: ignore[valid-type]
+    #: angular step of the beams: 0.001 to 10 degrees
+    resolution_deg: Range(0.001, 10) = 0.25  # type: ignore[valid-type]
+    range_noise_m: RangeNoise = 0.01
+    bearing_noise_deg: BearingNoise = 0.1
+    rate_hz: Range(0, 1000, lo_open=True) = 10.0  # type: ignore[valid-type]
+    mount_x_m: MountOffset = 0.3  # type: ignore[valid-type]
     #: field of view, centred on the lidar's forward axis
     fov_deg: Annotated[float, Strict(), Field(gt=0, le=360, allow_inf_nan=False)] = 360.0
     #: beam footprint at range d: beam_width_m + d * divergence_mrad / 1000
-    beam_width_m: NonNegNum = 0.0
-    divergence_mrad: NonNegNum = 0.0
+    beam_width_m: Range(0, 1) = 0.0  # type: ignore[valid-type]
+    divergence_mrad: Range(0, 100) = 0.0  # type: ignore[valid-type]
     #: the range at which the map's reflectors are detected (datasheet); default max_range_m
-    reflector_range_m: PosNum | None = None
+    reflector_range_m: LidarRange | None = None  # type: ignore[valid-type]
 
     @model_validator(mode="after")
     def _range_order(self) -> LidarSpec:
         if self.min_range_m >= self.max_range_m:
             raise ValueError("min_range_m must be smaller than max_range_m")
+        for key, value, unit in (("range_noise_m", self.range_noise_m, "m"), ("bearing_noise_deg", self.bearing_noise_deg, "deg")):
+            if 0 < value < 1e-6:  # 1 / noise**2 weighs a fix: below a micro-unit it overflows
+                raise ValueError(f"{key} of {value:g} {unit} is below 1e-6: give 0 (exact data) or at least 1e-6")
         return self
 
 
 class InterferenceSpec(Strict_):
     id: Id
     rect: Annotated[list[Coord], Len(4, 4)]
-    false_per_scan: NonNegNum = 1.0
+    false_per_scan: Range(0, 1000) = 1.0  # type: ignore[valid-type]
 
 
 class SurveySpec(Strict_):
     """What the survey sheets may ask of an installer."""
 
     #: longest tie (tape or laser distance meter) from a reference point to a reflector, metres
-    max_tie_m: PosNum = 30.0
+    max_tie_m: Range(0, 1000, lo_open=True) = 30.0  # type: ignore[valid-type]
 
 
 class MountSpec(Strict_):
@@ -210,11 +243,11 @@ class MountSpec(Strict_):
     kind: Literal["wall", "column", "upright", "other"] = "other"
     points: Annotated[list[Point], Len(2, 10_000)] | None = None
     at: Point | None = None
-    pitch_m: PosNum | None = None
+    pitch_m: Pitch | None = None  # type: ignore[valid-type]
     type: ReflectorType | None = None
-    diameter_m: PosNum | None = None
-    width_m: PosNum | None = None
-    facing_deg: Num | None = None
+    diameter_m: ReflectorSize | None = None  # type: ignore[valid-type]
+    width_m: ReflectorSize | None = None  # type: ignore[valid-type]
+    facing_deg: Angle | None = None  # type: ignore[valid-type]
 
     @model_validator(mode="after")
     def _one_place(self) -> MountSpec:
@@ -230,7 +263,7 @@ class MountSpec(Strict_):
 class MapFile(Strict_):
     name: Annotated[str, Strict(), Field(min_length=1)]
     grid: GridSpec
-    road_width_m: PosNum = 1.0
+    road_width_m: Width = 1.0  # type: ignore[valid-type]
     nodes: list[NodeSpec] = []
     roads: Annotated[list[RoadSpec], Len(1, 100_000)]
     obstacles: list[ObstacleSpec] = []
@@ -434,8 +467,8 @@ class LayoutFile(Strict_):
     version: Literal[1]
     map_name: Annotated[str, Strict()]
     map: Annotated[str, Strict()] | None = None
-    diameter_m: PosNum
-    height_m: NonNegNum = 0.2
+    diameter_m: ReflectorSize  # type: ignore[valid-type]
+    height_m: Height = 0.2  # type: ignore[valid-type]
     calibration_nodes: list[Annotated[str, Strict()]] = []
     start_nodes: list[StartNodeSpec] = []
     reflectors: list[LayoutReflectorSpec]

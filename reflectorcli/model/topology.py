@@ -22,6 +22,7 @@ from shapely import affinity
 
 from reflectorcli.errors import InputError, Issue
 from reflectorcli.io.yamlio import Marked, load_marked
+from reflectorcli.model import budget
 from reflectorcli.model.mounts import MountSpot, expand_mounts
 from reflectorcli.model.schema import LidarSpec, MapFile, MapLidarPart, RoadSpec, validate
 
@@ -49,7 +50,7 @@ __all__ = [
 #: A coordinate is on the lattice when within this many metres of a lattice point.
 LATTICE_TOL = 1e-6
 #: Maps larger than this are refused (a typo such as spacing 0.0001 would otherwise hang).
-MAX_NODES = 2_000_000
+MAX_NODES = budget.CAPS["lattice nodes"].cap
 
 
 def fmt_num(v: float) -> str:
@@ -468,7 +469,9 @@ def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> T
     node_order: list[tuple[int, int]] = []
     edges: set[tuple[tuple[int, int], tuple[int, int]]] = set()
     edge_list: list[tuple[tuple[int, int], tuple[int, int]]] = []
-    total_nodes = 0
+    budget.refuse_roads(spec.roads, s, marked)
+    budget.refuse_obstacles(spec.obstacles, marked, ("obstacles",))
+    budget.refuse(marked, ("reflectors", "extra"), "extra reflectors", len(spec.reflectors.extra))
     for ri, rs in enumerate(spec.roads):
         if rs is None:
             continue
@@ -494,18 +497,6 @@ def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> T
         bad = _check_road_points(rs, loc_r, lattice, marked, issues)
         if bad:
             continue
-        steps = sum(
-            abs(round((q[0] - p[0]) / s)) + abs(round((q[1] - p[1]) / s))
-            for p, q in zip(rs.points, rs.points[1:])
-        )
-        count = rs.repeat.count if rs.repeat else 1
-        total_nodes += (steps + 1) * count
-        if total_nodes > MAX_NODES:
-            issues.append(marked.issue(
-                loc_r, f"the map has more than {MAX_NODES:,} nodes",
-                "check grid.spacing_m and repeat counts; split very large sites into several maps",
-            ))
-            break
         for ident, dx, dy, _k in _copies(rs.id, rs.repeat):
             pts = _shifted(rs.points, dx, dy)
             segments: list[Segment] = []
@@ -537,6 +528,9 @@ def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> T
                 ))
             roads.append(Road(ident, tuple(lattice.point(*lattice.index(*p)) for p in pts),  # type: ignore[misc]
                               width, tuple(segments)))
+            # distinct nodes (crossings once), counted as they are made: the first road past the cap
+            # stops the build, with no follow-up errors about nodes it did not get to
+            budget.refuse(marked, loc_r, "lattice nodes", len(node_roads))
 
     # --- named nodes
     names: dict[tuple[int, int], tuple[str, tuple[str, ...]]] = {}

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from reflectorcli.io.yamlio import Marked, load_marked
+from reflectorcli.model import budget as _budget
 from reflectorcli.model.layout import Layout, load_layout
 from reflectorcli.model.schema import MissionFile, validate
 from reflectorcli.model.topology import Topology, load_map
@@ -32,7 +33,7 @@ from ..errors import InputError, Issue, did_you_mean, format_path
 __all__ = ["MAX_STEPS", "Straight", "Road", "TRANSIENT_M", "Leg", "goal_path", "goal_jobs", "Mission", "load_mission", "override_paths", "plan_legs"]
 
 #: Simulations longer than this many steps are refused (a typo in dt_s or max_time_s would hang).
-MAX_STEPS = 20_000_000
+MAX_STEPS = _budget.CAPS["simulated steps"].cap
 
 
 @dataclass(frozen=True)
@@ -433,6 +434,10 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
                                        "write [low, high]"))
     # ---- world (reflectorcli.sim.world)
     from .world import world_issues
+    from reflectorcli.model import budget
+
+    budget.refuse_obstacles(spec.world.obstacles, marked, ("world", "obstacles"))
+    budget.refuse(marked, ("world", "shiny"), "shiny spots", len(spec.world.shiny))
 
     world_layout, world_obst, w_issues = world_issues(spec, path, marked, topo, layout, load_layout)
     issues += w_issues
@@ -449,9 +454,10 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
                       world_layout=world_layout, world_obstacles=world_obst)
     steps = time_limit(mission) / spec.sim.dt_s
     if steps > MAX_STEPS:
+        from reflectorcli.model import budget
+
         loc = ("sim", "max_time_s") if spec.sim.max_time_s is not None else ("sim", "dt_s")
-        raise InputError([marked.issue(loc, f"the simulation would take {steps:,.0f} steps, more than "
-                                       f"{MAX_STEPS:,}", "shorten the mission, raise dt_s or lower max_time_s")])
+        budget.refuse(marked, loc, "simulated steps", steps)
     return mission
 
 
