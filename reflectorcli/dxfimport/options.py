@@ -51,15 +51,15 @@ class ImportOptions:
     repeat: bool = True
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.grid_m, (int, float)) and math.isfinite(self.grid_m) and self.grid_m > 0):
-            raise UsageError(f"--grid-m must be a positive number of metres, got {self.grid_m}",
+        if not (isinstance(self.grid_m, (int, float)) and math.isfinite(self.grid_m) and 0.01 <= self.grid_m <= 100):
+            raise UsageError(f"--grid-m must be a positive number of metres, from 0.01 to 100, got {self.grid_m}",
                              hint="the node interval along roads, e.g. --grid-m 1.0")
         if self.units is not None and self.units not in UNITS:
             guess = did_you_mean(self.units, UNITS)
             raise UsageError(f"--units must be one of {', '.join(UNITS)}, got '{self.units}'"
                              + (f" (did you mean '{guess}'?)" if guess else ""))
-        if self.road_width_m is not None and not (math.isfinite(self.road_width_m) and self.road_width_m > 0):
-            raise UsageError(f"--road-width-m must be a positive number of metres, got {self.road_width_m}")
+        if self.road_width_m is not None and not (math.isfinite(self.road_width_m) and 0 < self.road_width_m <= 100):
+            raise UsageError(f"--road-width-m must be a positive number of metres, at most 100, got {self.road_width_m}")
         for layer, kind in self.obstacles or ():
             if kind not in KINDS:
                 guess = did_you_mean(kind, KINDS)

@@ -31,7 +31,7 @@ CASES = [
     ("bool-not-number", GOOD_HEAD + "road_width_m: true\nroads: [{id: a, points: [[0, 0], [1, 0]]}]\n",
      [":4: road_width_m: expected a number, got true (a boolean)"]),
     ("zero-spacing", "name: t\ngrid:\n  spacing_m: 0\nroads: [{id: a, points: [[0, 0], [1, 0]]}]\n",
-     [":3: grid.spacing_m: must be > 0.0, got 0 (a number)"]),
+     [":3: grid.spacing_m: must be >= 0.01, got 0 (a number)"]),
     ("negative-width", GOOD_HEAD + "roads:\n  - {id: a, points: [[0, 0], [1, 0]], width_m: -1}\n",
      [":5: roads[0].width_m: must be > 0.0, got -1 (a number)"]),
     ("nan", GOOD_HEAD + "road_width_m: .nan\nroads: [{id: a, points: [[0, 0], [1, 0]]}]\n",

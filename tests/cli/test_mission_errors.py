@@ -76,8 +76,8 @@ def test_slow_speed_above_speed_and_time_step_longer_than_a_scan(tmp_path):
 
 def test_unbounded_simulation_is_refused(tmp_path):
     msgs = messages(case(tmp_path, extra=["sim: {dt_s: 0.001, max_time_s: 86400}"]))
-    assert msgs == ["9: sim.max_time_s: the simulation would take 86,400,000 steps, more than 20,000,000 | "
-                    "shorten the mission, raise dt_s or lower max_time_s"]
+    assert msgs == ["9: sim.max_time_s: would make 86,400,000 simulated steps, more than the 2,000,000 reflectorcli "
+                    "allows | shorten the mission, raise sim.dt_s or lower sim.max_time_s"]
 
 
 def test_unknown_keys_and_a_map_given_as_mission(tmp_path):
