@@ -83,9 +83,11 @@ def check_cmd(
         progress = StageProgress("checking coverage")  # the clock runs from here: loading counts too
         try:
             topo = load_map(map_file)
-            from reflectorcli.model.budget import refuse_exact_lidar
+            from reflectorcli.model.budget import refuse_exact_lidar, refuse_samples
 
             refuse_exact_lidar(topo.lidar, topo.marked, topo.source, "check")
+            refuse_samples(topo, step_m if step_m is not None else min(0.1, topo.lattice.spacing / 10.0),
+                           "--step-m" if step_m is not None else None)
             progress("layout", 0.0)
             if layout_file is not None:
                 lay = load_layout(layout_file)

@@ -45,6 +45,7 @@ CAPS: dict[str, Cap] = {c.key: c for c in (
     Cap("obstacle vertices", 1_000_000, "corners of all obstacles of a map or a mission's `world:`", 608),
     Cap("road samples", 2_000_000, "positions `check`/`optimize` sample (road length x 2 directions / step)",
         167_656),
+    Cap("sight pairs", 50_000_000, "(sample, candidate in sight) pairs `optimize` builds its program from", 0),
     Cap("simulated steps", 2_000_000, "steps of one simulated run (time limit / sim.dt_s)", 12_000),
     Cap("shiny spots", 1_000, "`world.shiny` entries of a mission", 0),
     Cap("DXF entities", 1_000_000, "entities of a drawing once blocks (INSERT, MINSERT) are expanded", 2_000),
@@ -101,6 +102,8 @@ _HINTS = {
     "obstacle parts": "check the repeat count and step; merge rows of racks into one rectangle each",
     "obstacle vertices": "simplify the outlines (a rack is a rectangle)",
     "road samples": "raise --step-m / --unique-step-m, or check the site in parts",
+    "sight pairs": "the site is too open for one program: add the racks and walls that block the laser, "
+                   "or optimize the site in parts",
     "simulated steps": "shorten the mission, raise sim.dt_s or lower sim.max_time_s",
     "shiny spots": "a few shiny spots show the effect; sunlight belongs in `interference:`",
     "DXF entities": "check blocks that insert themselves or huge MINSERT arrays; explode the drawing in CAD",
@@ -151,3 +154,26 @@ def refuse_exact_lidar(lidar: object, marked: Marked | None, file: str, command:
             if marked is not None:
                 raise InputError([marked.issue(loc, msg, hint)])
             raise InputError([Issue(file, 1, f"lidar.{key}", msg, hint)])
+
+
+def refuse_samples(topo: object, step: float, option: str | None) -> None:
+    """Positions ``check`` samples (every road segment, both directions, every ``step``) against
+    the ``road samples`` cap; named after the option that set ``step`` (a usage error), else
+    located at the map's roads."""
+    from reflectorcli.errors import UsageError
+
+    length = 0.0
+    pieces = 0
+    for road in getattr(topo, "roads"):
+        for sg in road.segments:
+            length += math.hypot(sg.b[0] - sg.a[0], sg.b[1] - sg.a[1])
+            pieces += 1
+    count = 2.0 * (length / step + pieces) if step > 0 else math.inf
+    if not over("road samples", count):
+        return
+    if option is not None:
+        raise UsageError(f"{option} {step:g} {message('road samples', count)}", hint=_HINTS["road samples"])
+    marked = getattr(topo, "marked", None)
+    if marked is not None:
+        refuse(marked, ("roads",), "road samples", count)
+    refuse_at(str(getattr(topo, "source")), 1, "roads", "road samples", count)

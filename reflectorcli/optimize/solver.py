@@ -505,6 +505,18 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     say(f"{n} candidates ({cands.paper_count} of the paper rule, {int(cands.forced.sum())} forced), "
         f"{len(chans)} road channels")
 
+    # the budget (reflectorcli.model.budget): samples and sample-candidate pairs, counted from the
+    # channels' visible stretches before any pair is made
+    from reflectorcli.model import budget
+
+    where = topo.marked
+    n_samples = sum(max(math.ceil(ch.length / step - 1e-9), 1) + 1.0 for ch in chans)
+    n_pairs = sum(float(np.sum((ch.opt.t1 - ch.opt.t0) / step + 1.0)) for ch in chans if len(ch.opt))
+    for key, count in (("road samples", n_samples), ("sight pairs", n_pairs)):
+        if where is not None:
+            budget.refuse(where, ("roads",), key, count)
+        else:
+            budget.refuse_at(topo.source, 1, "roads", key, count)
     # samples: every `step` along each segment, ends included
     chan_l: list[I64] = []
     s_l: list[F] = []

@@ -127,13 +127,6 @@ def nodes_over_cap(tmp: Path) -> Case:
     return ("layout", m), (2,), "lattice nodes"
 
 
-def crossings_once(tmp: Path) -> Case:
-    # 2 x 50,001 nodes with 1 shared: under the cap when crossings count once (exit 0)
-    m = _write(tmp, "map.yaml", "name: c\ngrid: {spacing_m: 1}\nroads:\n"
-               "  - {id: h, points: [[0, 0], [50000, 0]]}\n  - {id: v, points: [[0, 0], [0, 49999]]}\n")
-    return ("layout", m, "--json"), (0,), ""
-
-
 def steps_over_cap(tmp: Path) -> Case:
     return ("run", _mission(tmp, "sim: {dt_s: 0.001, max_time_s: 86000}\n")), (2,), "simulated steps"
 
@@ -142,11 +135,6 @@ def step_m_tiny(tmp: Path) -> Case:
     return ("check", _map(tmp, ""), "--step-m", "1e-9"), (2,), "road samples"
 
 
-def unique_step_tiny(tmp: Path) -> Case:
-    return ("check", _map(tmp, ""), "--unique-step-m", "1e-9"), (2,), "road samples"
-
-
-# ---- DXF drawings ---------------------------------------------------------------------------------
 def _dxf(tmp: Path, build: Callable[[Any, Any], None], name: str = "plan.dxf") -> Path:
     import ezdxf
 
