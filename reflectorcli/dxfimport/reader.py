@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import warnings
 from collections.abc import Callable, Container, Iterator
 from pathlib import Path
@@ -45,6 +46,7 @@ def read_drawing(path: str | os.PathLike[str]) -> Any:
                                 hint="give the path of a .dxf file")
     if p.is_file():
         check_size(p, "DXF drawing")  # the cap on bytes read (README), before ezdxf reads any
+        _refuse_records(p, file)
     try:
         with p.open("rb") as fh:
             head = fh.read(22)
@@ -200,6 +202,31 @@ def bad_number(entity: Any) -> str | None:
             if abs(v) > MAX_DRAWING_UNITS:
                 return f"a vertex at {v:g} is beyond the {MAX_DRAWING_UNITS:g} drawing units a floor plan may hold"
     return None
+
+
+#: A record of an ASCII DXF: group code 0 on its own line, then the record's type (a word).
+_RECORD = re.compile(rb"(?m)^[ \t]*0[ \t]*\r?\n[ \t]*[A-Za-z][A-Za-z0-9_]*[ \t]*\r?$")
+
+
+def _refuse_records(p: Path, file: str) -> None:
+    """Count the records of an ASCII DXF (entities, table entries, blocks) from its bytes before
+    ezdxf parses it (parsing takes about a millisecond per entity): a drawing past the ``DXF
+    entities`` cap is refused in well under a second."""
+    import mmap
+
+    from reflectorcli.model.budget import refuse_at
+
+    with open(p, "rb") as fh:
+        if not fh.read(1):
+            return
+        fh.seek(0)
+        if fh.read(18) == b"AutoCAD Binary DXF":
+            return
+        with mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            n = sum(1 for _ in _RECORD.finditer(mm))
+    refuse_at(file, 1, "<drawing>", "DXF entities", float(n),
+              hint="the drawing holds more records than a floor plan needs: purge hatches, text and unused "
+                   "blocks in the CAD tool, or export only the layers of the site")
 
 
 def _copies(e: Any) -> float:

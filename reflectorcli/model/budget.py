@@ -45,10 +45,12 @@ CAPS: dict[str, Cap] = {c.key: c for c in (
     Cap("obstacle vertices", 1_000_000, "corners of all obstacles of a map or a mission's `world:`", 608),
     Cap("road samples", 2_000_000, "positions `check`/`optimize` sample (road length x 2 directions / step)",
         167_656),
-    Cap("sight pairs", 50_000_000, "(sample, candidate in sight) pairs `optimize` builds its program from", 0),
+    Cap("sight pairs", 30_000_000, "(sample, candidate in sight) pairs `optimize` builds its program from",
+        2_555_680),
     Cap("simulated steps", 2_000_000, "steps of one simulated run (time limit / sim.dt_s)", 12_000),
     Cap("shiny spots", 1_000, "`world.shiny` entries of a mission", 0),
-    Cap("DXF entities", 1_000_000, "entities of a drawing once blocks (INSERT, MINSERT) are expanded", 2_000),
+    Cap("DXF entities", 100_000, "records of a drawing as written, and its entities once blocks (INSERT, "
+        "MINSERT) are expanded", 0),
 )}
 
 

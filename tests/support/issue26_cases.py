@@ -240,14 +240,13 @@ def dxf_over_cap(tmp: Path) -> Case:
 
 
 def dxf_many_racks(tmp: Path) -> Case:
-    def build(doc: Any, msp: Any) -> None:
-        for k in range(20_001):
-            x, y = (k % 200) * 0.5, 2 + (k // 200) * 0.5
-            msp.add_lwpolyline([(x, y), (x + 0.2, y), (x + 0.2, y + 0.2), (x, y + 0.2)], close=True,
-                               dxfattribs={"layer": "RACKS"})
-    return _imp(tmp, _dxf(tmp, build)), (2,), "obstacle parts"
-
-
+    # 100,000 closed rack polylines (written as text: ezdxf would take minutes to write them)
+    rack = ("  0\nLWPOLYLINE\n  8\nRACKS\n 90\n4\n 70\n1\n 10\n0\n 20\n2\n 10\n1\n 20\n2\n"
+            " 10\n1\n 20\n3\n 10\n0\n 20\n3\n")
+    plan = tmp / "racks.dxf"
+    plan.write_text("  0\nSECTION\n  2\nENTITIES\n  0\nLINE\n  8\nROADS\n 10\n0\n 20\n0\n 11\n10\n 21\n0\n"
+                    + rack * 100_000 + "  0\nENDSEC\n  0\nEOF\n")
+    return _imp(tmp, plan), (2,), "DXF entities"
 def dxf_grid_nano(tmp: Path) -> Case:
     return ("import-dxf", _dxf(tmp, lambda d, m: None), "-o", tmp / "out.yaml", "--grid-m", "1e-9"), (2,), "--grid-m"
 
