@@ -205,6 +205,17 @@ class OptimizeResult:
 # ----------------------------------------------------------------------------- candidates
 
 
+def _unique_id(ident: str, taken: set[str]) -> str:
+    """``ident``, or ``ident.m1``, ``ident.m2``, ... when a rule spot (or an earlier mount spot)
+    has it already: every layout written has unique ids."""
+    out, k = ident, 0
+    while out in taken:
+        k += 1
+        out = f"{ident}.m{k}"
+    taken.add(out)
+    return out
+
+
 def candidates_of(topo: Topology) -> Candidates:
     """The paper's layout plus the map's mount spots; ``keep`` and charger/station corners forced.
 
@@ -222,6 +233,7 @@ def candidates_of(topo: Topology) -> Candidates:
     tree = cKDTree(paper.xy) if len(paper) else None
     corr = shapely.union_all(list(topo.corridors)) if topo.roads else None
     obst = topo.obstacle_union if topo.obstacles else None
+    taken = set(ids)
     for sp in topo.mount_spots:
         if tree is not None and tree.query((sp.x, sp.y))[0] <= MERGE_TOL:
             continue  # already a candidate of the rule
@@ -230,7 +242,7 @@ def candidates_of(topo: Topology) -> Candidates:
             continue  # inside a road: a reflector there would stand in the AGV's way
         if obst is not None and obst.contains(p) and not obst.boundary.intersects(p):
             continue  # inside the solid: no sight line reaches it
-        ids.append(sp.id)
+        ids.append(_unique_id(sp.id, taken))
         xy.append((sp.x, sp.y))
         road.append(None)
         node.append(None)
