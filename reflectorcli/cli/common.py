@@ -77,9 +77,28 @@ def _print_error(text: str) -> None:
     sys.stderr.flush()
 
 
+def _show_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  file: Any = None, line: str | None = None) -> None:
+    """A library's warning (numpy, ezdxf, scipy) as one line on stderr: never the package's
+    source line, each text once."""
+    text = str(message).strip().splitlines()[0] if str(message).strip() else category.__name__
+    if text in _warned:
+        return
+    _warned.add(text)
+    _print_error(f"warning: {text}")
+
+
+_warned: set[str] = set()
+
+
 @contextmanager
 def handled() -> Iterator[None]:
-    """Turn library errors into located messages and exit codes; no tracebacks for users."""
+    """Turn library errors into located messages and exit codes; no tracebacks for users; library
+    warnings as one line each (:func:`_show_warning`), never with source lines."""
+    import warnings
+
+    shown = warnings.showwarning
+    warnings.showwarning = _show_warning
     try:
         yield
     except InputError as exc:
@@ -104,6 +123,8 @@ def handled() -> Iterator[None]:
         _print_error(f"internal error: {type(exc).__name__}: {exc}\n"
                      "    this is a bug in reflectorcli; rerun with REFLECTORCLI_DEBUG=1 for the traceback")
         raise typer.Exit(EXIT_BUG) from None
+    finally:
+        warnings.showwarning = shown
 
 
 def emit_json(obj: Any) -> None:

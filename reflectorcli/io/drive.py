@@ -87,12 +87,16 @@ def read_drive(path: str | os.PathLike[str], *, topic: str | None = None, odom_t
                 m: Any = reader.deserialize(raw, conn.msgtype)
                 if conn.msgtype == _ODOM:
                     q = m.pose.pose
-                    odom.append((_stamp(m.header, stamp), q.position.x, q.position.y, _yaw(q.orientation)))
+                    row = (_stamp(m.header, stamp), q.position.x, q.position.y, _yaw(q.orientation))
+                    if all(math.isfinite(v) for v in row):  # a NaN pose carries nothing: left out
+                        odom.append(row)
                     continue
                 for tf in m.transforms:
                     par, child = tf.header.frame_id.lstrip("/"), tf.child_frame_id.lstrip("/")
                     tr = tf.transform
                     pose = (float(tr.translation.x), float(tr.translation.y), _yaw(tr.rotation))
+                    if not all(math.isfinite(v) for v in pose):
+                        continue
                     if par == "map" and child == "odom" and map_odom is None:
                         map_odom = pose
                     elif par == "base_link" and child in ("laser", "scan", "lidar") and mount is None:
@@ -100,7 +104,7 @@ def read_drive(path: str | os.PathLike[str], *, topic: str | None = None, odom_t
     except InputError:
         raise
     except Exception as exc:  # rosbags' own errors for damaged bags
-        raise InputError.single(file, f"cannot read the bag: {type(exc).__name__}: {exc}",
+        raise InputError.single(file, f"cannot read the bag: it is damaged or incomplete ({_reason(exc)})",
                                 hint="is it a complete ROS 1 .bag or ROS 2 bag directory?") from None
     if len(odom) < 2:
         raise InputError.single(file, f"{len(odom)} odometry message(s) on '{odom_topic}'",
@@ -111,3 +115,11 @@ def read_drive(path: str | os.PathLike[str], *, topic: str | None = None, odom_t
     keep = np.concatenate([[True], np.diff(a[:, 0]) > 0])
     a = a[keep]
     return Drive(tuple(frames), a[:, 0], a[:, 1:], map_odom, mount)
+
+
+def _reason(exc: Exception) -> str:
+    """A reader's exception as a short reason (a bare ``KeyError: 516`` says nothing to a user)."""
+    text = str(exc).strip()
+    if isinstance(exc, (KeyError, IndexError)) or not text:
+        return f"{type(exc).__name__} in the bag reader: a message refers to a record the bag does not hold"
+    return text

@@ -104,8 +104,13 @@ def read_bag(path: str | os.PathLike[str], *, topic: str | None = None) -> list[
                 raise InputError.single(file, f"no LaserScan topic '{topic}'",
                                         hint=f"did you mean '{guess}'?" if guess else "topics: " + ", ".join(topics))
             conns = [c for c in scans if c.topic == topic]
+            skipped = 0
             for conn, stamp, raw in reader.messages(connections=conns):
                 m: Any = reader.deserialize(raw, conn.msgtype)
+                head = (float(m.angle_min), float(m.angle_increment), float(m.range_min), float(m.range_max))
+                if not all(np.isfinite(head)) or not float(m.range_max) > 0:
+                    skipped += 1  # a scan with no usable angles or ranges: a skipped frame, counted
+                    continue
                 rng = np.asarray(m.ranges, np.float64)
                 n = len(rng)
                 ang = float(m.angle_min) + float(m.angle_increment) * np.arange(n, dtype=np.float64)
@@ -117,10 +122,15 @@ def read_bag(path: str | os.PathLike[str], *, topic: str | None = None) -> list[
                 rmin, rmax = float(m.range_min), float(m.range_max)
                 bad = ~np.isfinite(rng) | (rng < rmin) | (rng > rmax)
                 frames.append(LaserFrame(float(t), ang, np.where(bad, np.nan, rng), inten, rmin, rmax))
+            if skipped:
+                import warnings
+
+                warnings.warn(f"{file}: {skipped:,} scan(s) with a non-finite angle or range limit skipped",
+                              stacklevel=2)
     except InputError:
         raise
     except Exception as exc:  # rosbags raises its own error types for damaged bags
-        raise InputError.single(file, f"cannot read the bag: {type(exc).__name__}: {exc}",
+        raise InputError.single(file, f"cannot read the bag: it is damaged or incomplete ({_reason(exc)})",
                                 hint="is it a complete ROS 1 .bag or ROS 2 bag directory?") from None
     return frames
 
@@ -215,3 +225,11 @@ def read_csv(path: str | os.PathLike[str]) -> list[LaserFrame]:
 
 # ============================================================================= extraction
 
+
+
+def _reason(exc: Exception) -> str:
+    """A reader's exception as a short reason (a bare ``KeyError: 516`` says nothing to a user)."""
+    text = str(exc).strip()
+    if isinstance(exc, (KeyError, IndexError)) or not text:
+        return f"{type(exc).__name__} in the bag reader: a message refers to a record the bag does not hold"
+    return text
