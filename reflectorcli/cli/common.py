@@ -73,6 +73,7 @@ err: Console = _LazyConsole(stderr=True, highlight=False)  # type: ignore[assign
 
 
 def _print_error(text: str) -> None:
+    text = text.encode("utf-8", "replace").decode("utf-8")
     sys.stderr.write(text.rstrip("\n") + "\n")
     sys.stderr.flush()
 
@@ -129,7 +130,10 @@ def handled() -> Iterator[None]:
 
 def emit_json(obj: Any) -> None:
     """Print one JSON object on stdout, nothing else; keys in the order built (byte-stable)."""
-    sys.stdout.write(json.dumps(obj, ensure_ascii=False, allow_nan=False) + "\n")
+    text = json.dumps(obj, ensure_ascii=False, allow_nan=False)
+    # a name read from a file in another encoding (a DXF layer) may hold undecodable bytes as lone
+    # surrogates: printed as U+FFFD, so that stdout is always valid UTF-8
+    sys.stdout.write(text.encode("utf-8", "replace").decode("utf-8") + "\n")
     sys.stdout.flush()
 
 

@@ -157,6 +157,7 @@ def import_drawing(path: str | os.PathLike[str], opts: ImportOptions) -> DxfImpo
                                     "wide polyline"))
 
     outlines = _dedupe(outlines)
+    _refuse_budget(file, road_raw, outlines, spacing)
     roads, road_width, width_from = _roads(road_raw, corridors, spacing, opts, left, notes)
     refs, label_srcs = _references(marks, labels, roads, spacing)
     named_by = {id(src) for src in label_srcs}
@@ -517,3 +518,19 @@ def _assign_ids(outlines: list[Outline], roads: list[RoadLine], refs: list[RefMa
     outlines[:] = _with_ids(outlines, lambda o: o.kind)
     roads[:] = _with_ids(roads, lambda r: "road")
     refs[:] = _with_ids(refs, lambda r: "ref")
+
+
+def _refuse_budget(file: str, road_raw: Sequence[tuple[Source, tuple[Pt, ...], str | None]],
+                   outlines: Sequence[Any], spacing: float) -> None:
+    """Lattice nodes of the roads (length / grid) and obstacle parts, against the map's caps
+    (:mod:`reflectorcli.model.budget`), before the roads are put on the lattice."""
+    import math
+
+    from reflectorcli.model.budget import refuse_at
+
+    nodes = 0.0
+    for src, pts, _name in road_raw:
+        nodes += sum(math.hypot(b[0] - a[0], b[1] - a[1]) for a, b in zip(pts, pts[1:])) / spacing + 1.0
+        refuse_at(file, 1, f"handle {src.handle}", "lattice nodes", nodes,
+                  hint="check --grid-m and --units (a drawing in mm read as m is 1000 times larger)")
+    refuse_at(file, 1, "<drawing>", "obstacle parts", float(len(outlines)))

@@ -163,7 +163,8 @@ def load_marked(path: str | os.PathLike[str], *, what: str = "file", example_key
             line=root.start_mark.line + 1,
             hint=f"start the {what} with '{example_key}: ...'",
         )
-    _check_expansion(root, file)
+    if "&" in text:  # without an anchor there is no alias: the document is as large as written
+        _check_expansion(root, file)
     lines: dict[Path_, int] = {}
     issues: list[Issue] = []
     try:
