@@ -132,9 +132,18 @@ def refuse_overwrite(outputs: Iterable[tuple[str, str | os.PathLike[str] | None]
             if same_file(out, src):
                 raise UsageError(f"{what} '{out}' is the input file '{src}': writing it would destroy it",
                                  hint="give the output another name")
-            if src.is_dir() and inside(out, src):
+            if _is_bag_folder(src) and inside(out, src):
                 raise UsageError(f"{what} '{out}' is inside the input folder '{src}': writing it would change "
                                  "that input", hint="write the output outside the folder")
+
+
+def _is_bag_folder(p: Path) -> bool:
+    """A folder an input reads as a whole (a ROS 2 bag): no output may go inside it. Other
+    folders given as inputs are refused by the command that reads them."""
+    try:
+        return p.is_dir() and ((p / "metadata.yaml").exists() or any(f.suffix in _BAG_FILES for f in p.iterdir()))
+    except OSError:
+        return False
 
 
 #: The longest file name (one path component) and path the tool writes: the usual Linux and

@@ -88,11 +88,11 @@ def test_import_is_deterministic(tmp_path):
 
 def test_overwrites_atomically_and_keeps_the_old_map_when_the_import_fails(tmp_path):
     out = tmp_path / "m.yaml"
-    out.write_text("old\n")
+    out.write_text("name: old\n")  # an older map: replaced (a file of another kind would not be)
     bad = tmp_path / "bad.dxf"
     bad.write_text("not a drawing\n")
     assert run("import-dxf", bad, "-o", out, "--grid-m", "1").exit_code == 2
-    assert out.read_text() == "old\n"
+    assert out.read_text() == "name: old\n"
     assert run("import-dxf", EXAMPLE_DXF, "-o", out, "--grid-m", "1").exit_code == 0
     assert out.read_text().startswith("# Map imported from small-warehouse.dxf")
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
