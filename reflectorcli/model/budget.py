@@ -39,15 +39,15 @@ class Cap:
 #: The budgets (README "Limits"). ``dc``: the distribution-centre example's figure.
 CAPS: dict[str, Cap] = {c.key: c for c in (
     Cap("lattice nodes", 100_000, "nodes on the roads of a map (crossings once)", 8_249),
-    Cap("mount candidates", 200_000, "candidate spots of a map's `mounts:` (polyline length / pitch_m + 1)", 384),
+    Cap("mount candidates", 200_000, "candidate spots of a map's `mounts:` (polyline length / pitch_m + 1)", 0),
     Cap("extra reflectors", 10_000, "`reflectors.extra` entries of a map", 0),
-    Cap("obstacle parts", 20_000, "obstacles of a map, or of a mission's `world:`, once `repeat` is expanded", 152),
-    Cap("obstacle vertices", 1_000_000, "corners of all obstacles of a map or a mission's `world:`", 608),
+    Cap("obstacle parts", 20_000, "obstacles of a map, or of a mission's `world:`, once `repeat` is expanded", 142),
+    Cap("obstacle vertices", 1_000_000, "corners of all obstacles of a map or a mission's `world:`", 568),
     Cap("road samples", 2_000_000, "positions `check`/`optimize` sample (road length x 2 directions / step)",
         167_656),
     Cap("sight pairs", 30_000_000, "(sample, candidate in sight) pairs `optimize` builds its program from",
         2_555_680),
-    Cap("simulated steps", 2_000_000, "steps of one simulated run (time limit / sim.dt_s)", 12_000),
+    Cap("simulated steps", 2_000_000, "steps of one simulated run (time limit / sim.dt_s)", 60_192),
     Cap("shiny spots", 1_000, "`world.shiny` entries of a mission", 0),
     Cap("DXF entities", 100_000, "records of a drawing as written, and its entities once blocks (INSERT, "
         "MINSERT) are expanded", 0),
