@@ -309,3 +309,50 @@ def test_budget_counts_never_expand():
     assert budget.count_polyline([[-1e6, 0], [1e6, 0]], 1e-6) > 1e12
     assert time.perf_counter() - t0 < 0.01
     assert budget.over("mount candidates", float("nan")) and budget.over("mount candidates", float("inf"))
+
+
+# ---- issue 23.1: one rule for every output path, checked before any work ---------------------------
+def test_missing_folders_are_created_for_every_output_bags_included(tmp_path):
+    from helpers_bags import bag_mission
+
+    mission = bag_mission(tmp_path)
+    res = run_cli("run", mission, "--bag", tmp_path / "nodir2" / "drive.bag", "--trace", tmp_path / "t" / "a.csv",
+                  "--json")
+    assert res.exit_code == 0, res.stderr
+    assert (tmp_path / "nodir2" / "drive.bag").is_file()  # a name ending in .bag: ROS 1
+    assert (tmp_path / "nodir2" / "drive.bag").read_bytes().startswith(b"#ROSBAG V2.0")
+    assert (tmp_path / "t" / "a.csv").is_file()
+    mp = ROOT / "maps" / "paper-1m.yaml"
+    assert run_cli("layout", mp, "-o", tmp_path / "x" / "y" / "l.yaml").exit_code == 0
+    assert (tmp_path / "x" / "y" / "l.yaml").is_file()
+
+
+def test_an_output_that_cannot_be_made_is_refused_before_the_run(tmp_path):
+    from helpers_bags import bag_mission
+
+    mission = bag_mission(tmp_path)
+    (tmp_path / "file").write_text("x")
+    for opt in ("--bag", "--trace", "--plot"):
+        t0 = time.perf_counter()
+        res = run_cli("run", mission, opt, tmp_path / "file" / "out.svg")
+        assert res.exit_code == 2 and "'" + str(tmp_path / "file") + "' is a file, not a folder" in res.stderr, res.stderr
+        assert time.perf_counter() - t0 < CASE_TIME_S  # before the simulation, not after it
+
+
+def test_every_written_layout_loads_back(tmp_path):
+    from reflectorcli.model.layout import load_layout
+
+    mp = tmp_path / "dup.yaml"
+    mp.write_text("name: dup\ngrid: {spacing_m: 1}\nroads: [{id: a, points: [[0, 0], [6, 0]]}]\n"
+                  "nodes: [{id: C, at: [0, 0], tags: [charger]}]\n"
+                  "mounts: [{id: R_2.5_0.5, at: [4, 2]}, {id: w, points: [[0, 1.2], [3, 1.2]], pitch_m: 1}]\n"
+                  "keep: [[4, 2], [2.5, 0.5]]\n")
+    for cmd in ("layout", "optimize"):
+        out = tmp_path / f"{cmd}.layout.yaml"
+        res = run_cli(cmd, mp, "-o", out)
+        assert res.exit_code in (0, 1), res.stderr
+        lay = load_layout(out)
+        assert len(set(lay.ids)) == len(lay.ids)
+        assert run_cli("check", mp, "--layout", out).exit_code in (0, 1)
+    lay = load_layout(tmp_path / "optimize.layout.yaml")
+    assert "R_2.5_0.5.m1" in lay.ids  # the mount spot whose id a rule spot has
