@@ -132,8 +132,10 @@ def refuse_overwrite(outputs: Iterable[tuple[str, str | os.PathLike[str] | None]
             if same_file(out, src):
                 raise UsageError(f"{what} '{out}' is the input file '{src}': writing it would destroy it",
                                  hint="give the output another name")
-            if _is_bag_folder(src) and inside(out, src):
-                raise UsageError(f"{what} '{out}' is inside the input folder '{src}': writing it would change "
+            # a ROS 2 bag given as the folder or as one of its message files: nothing may go inside it
+            folder = src.parent if src.suffix in _BAG_FILES and _is_bag_folder(src.parent) else src
+            if _is_bag_folder(folder) and inside(out, folder):
+                raise UsageError(f"{what} '{out}' is inside the input folder '{folder}': writing it would change "
                                  "that input", hint="write the output outside the folder")
 
 
