@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import time
+from pathlib import Path
 
 import pytest
 
@@ -356,3 +357,56 @@ def test_every_written_layout_loads_back(tmp_path):
         assert run_cli("check", mp, "--layout", out).exit_code in (0, 1)
     lay = load_layout(tmp_path / "optimize.layout.yaml")
     assert "R_2.5_0.5.m1" in lay.ids  # the mount spot whose id a rule spot has
+
+
+def test_an_existing_file_is_replaced_only_by_its_own_kind(tmp_path):
+    from reflectorcli.io.files import OUTPUT_KINDS, check_kind
+
+    samples = {
+        "layout": b"# made by reflectorcli layout\nkind: reflectorcli/layout\nversion: 1\n",
+        "map": b"name: site\ngrid: {spacing_m: 1}\nroads: []\n",
+        "mission": b"name: m\nmap: ../maps/x.yaml\n",
+        "csv": b"t_s,x_m,y_m\n0,0,0\n",
+        "svg": b'<?xml version="1.0"?>\n<svg xmlns="http://www.w3.org/2000/svg"></svg>\n',
+        "png": b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR",
+        "pdf": b"%PDF-1.4\n",
+        "html": b"<!DOCTYPE html>\n<html></html>\n",
+        "dxf": b"  0\nSECTION\n  2\nHEADER\n",
+        "json": b'{"a": 1}\n',
+        "ros1 bag": b"#ROSBAG V2.0\nE\0\0\0",
+        "text": b"plain\n",
+    }
+    assert set(samples) == set(OUTPUT_KINDS)
+    for kind, data in samples.items():
+        own = tmp_path / f"own-{kind.replace(' ', '_')}"
+        own.write_bytes(data)
+        check_kind(own, "output", kind)  # its own kind: replaced
+    foreign = tmp_path / "photo"
+    foreign.write_bytes(b"\xff\xd8\xff\xe0JFIF\0")  # a JPEG is no kind this tool writes
+    for kind in OUTPUT_KINDS:
+        with pytest.raises(UsageError, match="not replacing it"):
+            check_kind(foreign, "output", kind)
+    empty = tmp_path / "empty"
+    empty.write_bytes(b"")
+    for kind in OUTPUT_KINDS:
+        check_kind(empty, "output", kind)
+
+
+def test_long_names_loops_and_dangling_links_are_usage_errors(tmp_path):
+    from reflectorcli.io.files import check_input_path, check_output
+
+    for bad in (tmp_path / ("n" * 256), Path("/" + "d/" * 2100 + "x")):
+        with pytest.raises(UsageError, match="bytes long"):
+            check_output(bad, "layout file")
+        with pytest.raises(UsageError, match="bytes long"):
+            check_input_path(bad, "map")
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    with pytest.raises(UsageError, match="symbolic link loop"):
+        check_output(tmp_path / "a", "trace")
+    with pytest.raises(UsageError, match="symbolic link loop"):
+        check_input_path(tmp_path / "a", "map")
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere" / "x")
+    with pytest.raises(UsageError, match="link to nowhere"):
+        check_output(tmp_path / "dangling", "trace")
+    check_output(tmp_path / "new" / "deeper" / "out.yaml", "layout file")  # missing folders: made by the write
