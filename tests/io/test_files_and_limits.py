@@ -410,3 +410,33 @@ def test_long_names_loops_and_dangling_links_are_usage_errors(tmp_path):
     with pytest.raises(UsageError, match="link to nowhere"):
         check_output(tmp_path / "dangling", "trace")
     check_output(tmp_path / "new" / "deeper" / "out.yaml", "layout file")  # missing folders: made by the write
+
+
+def test_bag_scans_with_a_nan_angle_step_are_skipped_and_counted(tmp_path):
+    import warnings
+
+    from helpers_logs import _laserscan, synth_frame
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from reflectorcli.io.lidarlog import read_bag
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    path = tmp_path / "nanbag"
+    r, i = synth_frame([(1.0, 0.0)])
+    with Writer(path, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        c = w.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=ts)
+        for k in range(4):
+            msg = _laserscan(ts, k, r, i, 1_700_000_000_000_000_000 + k * 25_000_000)
+            if k % 2:
+                msg.angle_increment = float("nan")
+            w.write(c, 1_700_000_000_000_000_000 + k * 25_000_000, ts.serialize_cdr(msg, "sensor_msgs/msg/LaserScan"))
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        frames = read_bag(path)
+    assert len(frames) == 2
+    assert any("2 scan(s) with a non-finite angle" in str(x.message) for x in seen)
+    res = run_cli("scan", path, "--json")
+    assert res.exit_code == 0, res.stderr
+    assert res.json()["frames"] == 2 and "2 scan(s)" in res.stderr and "site-packages" not in res.stderr
+    assert all(d["bearing_deg"] is not None for d in res.json()["detections"])
