@@ -50,6 +50,13 @@ def recursive_alias_world_layout(tmp: Path) -> Case:
     return ("run", _mission(tmp, "world: {layout: world.yaml}\n")), (2,), "recursive alias"
 
 
+def recursive_alias_bag_metadata(tmp: Path) -> Case:
+    bag = tmp / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: &a [*a]\n")
+    return ("scan", bag), (2,), "recursive alias"
+
+
 def mount_pitch_nano(tmp: Path) -> Case:
     m = _map(tmp, "mounts: [{id: w, kind: wall, points: [[0, 2], [10, 2]], pitch_m: 1.0e-9}]\n")
     return ("optimize", m), (2,), "pitch_m"
