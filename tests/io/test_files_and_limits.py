@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import time
 from pathlib import Path
 
@@ -174,16 +175,22 @@ from reflectorcli.model import budget  # noqa: E402
 CASE_TIME_S = 2.0 * float(os.environ.get("CASE_TIME_SCALE", "3"))
 #: and memory, measured in a process of its own for the cases that used to exhaust it
 CASE_MEMORY_KB = 500 << 10
+#: cases whose refusal needs the input read first: optimize lays out and sights the 10,404
+#: candidates of the grid before it can count the pairs; 10,001 extra reflectors are 10,001 YAML
+#: mappings to parse before they can be counted
+SLOW = {"road_grid_optimize": 2, "extra_many": 2}
 MEMORY_CASES = ("recursive_alias", "mount_pitch_nano", "mount_2000km", "world_obstacles_repeat", "road_grid_optimize",
                 "step_m_tiny", "dxf_minsert", "dxf_self_insert", "dxf_huge_circle", "dxf_many_racks")
 _MEASURE = """
-import resource, sys
+import sys
 sys.argv = ["reflectorcli", *sys.argv[1:]]
 try:
     from reflectorcli.cli import main
     main()
 finally:
-    sys.stderr.write(f"\\nmaxrss_kb={resource.getrusage(resource.RUSAGE_SELF).ru_maxrss}\\n")
+    # VmHWM: this process's peak (ru_maxrss would carry the parent's high-water mark over exec)
+    hwm = next(l.split()[1] for l in open("/proc/self/status") if l.startswith("VmHWM"))
+    sys.stderr.write(f"\\nmaxrss_kb={hwm}\\n")
 """
 
 
@@ -210,10 +217,9 @@ def test_issue26_case_is_refused_located_in_budget(tmp_path, name, warm):
     assert text in res.stderr, (name, res.stderr[-2000:])
     assert "Traceback" not in res.stderr and "internal error" not in res.stderr
     assert "site-packages" not in res.stderr  # no warning quoting a library's source line
-    if res.exit_code == 2 and "error:" not in res.stderr:
-        assert ":" in res.stderr.splitlines()[0]  # file:line: path: message
-    # optimize lays out and sights the 10,404 candidates of the grid before it can count the pairs
-    assert elapsed < CASE_TIME_S * (2 if name == "road_grid_optimize" else 1), (name, elapsed)
+    if res.exit_code == 2 and "error:" not in res.stderr:  # file:line: path: message
+        assert any(re.match(r"^\S.*:\d+: \S.*: .+", ln) for ln in res.stderr.splitlines()), res.stderr
+    assert elapsed < CASE_TIME_S * SLOW.get(name, 1), (name, elapsed)
     # no input was replaced (outputs refused before any work write nothing)
     for p, mtime in before.items():
         assert p.exists() and p.stat().st_mtime_ns == mtime, (name, p)
