@@ -656,7 +656,7 @@ class SimSpec(Strict_):
 class BatchSpec(Strict_):
     """Monte Carlo settings (``reflectorcli batch``): dotted override path -> ``[low, high]``."""
 
-    randomize: dict[Annotated[str, Strict()], Annotated[list[Num], Len(2, 2)]] = {}
+    randomize: dict[Annotated[str, Strict()], Annotated[list[Range(-1e6, 1e6)], Len(2, 2)]] = {}  # type: ignore[valid-type]
 
 
 # ---- world: what the lidar sees when it is not the plan (issue 12 item 3; reflectorcli.sim.world)

@@ -234,3 +234,64 @@ def test_random_output_paths_never_land_on_an_input(tmp_path: Path) -> None:
             assert not any(same_file(p, src) for src in inputs), p
             assert not inside(p, bag), p
             assert not (p.is_file() and p.stat().st_size and b"kind: reflectorcli/layout" not in p.read_bytes()), p
+
+
+# ---- every number of every file schema has a stated physical range ---------------------------------
+def _bounds(meta: list[Any]) -> tuple[Any, Any, bool]:
+    lo = hi = None
+    finite = False
+    for m in meta:
+        for attr in ("ge", "gt"):
+            if getattr(m, attr, None) is not None:
+                lo = getattr(m, attr)
+        for attr in ("le", "lt"):
+            if getattr(m, attr, None) is not None:
+                hi = getattr(m, attr)
+        if getattr(m, "allow_inf_nan", None) is False:
+            finite = True
+    return lo, hi, finite
+
+
+def _numbers_of(tp: Any, meta: list[Any], path: str, seen: set[Any], out: list[tuple[str, str, Any]]) -> None:
+    import types
+    import typing
+
+    from pydantic import BaseModel
+    from pydantic.fields import FieldInfo
+
+    origin = typing.get_origin(tp)
+    if origin is typing.Annotated:
+        base, *extra = typing.get_args(tp)
+        more = list(meta) + list(extra)
+        for a in extra:
+            if isinstance(a, FieldInfo):
+                more += a.metadata
+        _numbers_of(base, more, path, seen, out)
+    elif origin in (typing.Union, types.UnionType):
+        for a in typing.get_args(tp):
+            _numbers_of(a, meta, path, seen, out)
+    elif origin in (list, tuple):
+        for a in typing.get_args(tp):
+            _numbers_of(a, [], path + "[]", seen, out)
+    elif origin is dict:
+        _numbers_of(typing.get_args(tp)[1], [], path + "{}", seen, out)
+    elif isinstance(tp, type) and issubclass(tp, BaseModel):
+        if tp not in seen:
+            seen.add(tp)
+            for name, f in tp.model_fields.items():
+                _numbers_of(f.annotation, list(f.metadata), f"{path}.{name}", seen, out)
+    elif tp in (float, int):
+        out.append((path, tp.__name__, _bounds(meta)))
+
+
+def test_every_number_in_every_file_schema_has_a_physical_range() -> None:
+    """A new numeric key without a finite, bounded range fails here (issue 26.2): NaN, inf and
+    1e308 are refused where they are read."""
+    from reflectorcli.model.schema import LayoutFile, MapFile, MissionFile
+
+    found: list[tuple[str, str, Any]] = []
+    for model in (MapFile, MissionFile, LayoutFile):
+        _numbers_of(model, [], model.__name__, set(), found)
+    assert len(found) > 100
+    loose = [(p, t, b) for p, t, b in found if b[0] is None or b[1] is None or (t == "float" and not b[2])]
+    assert loose == []
