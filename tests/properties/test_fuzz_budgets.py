@@ -31,7 +31,7 @@ from reflectorcli.errors import InputError, UsageError
 
 SCALE = float(os.environ.get("FUZZ_CASES", "500")) / 500
 #: per case: seconds (a loaded 2-core CI machine; a hang or a quadratic blow-up takes minutes)
-CASE_S = 2.0 * float(os.environ.get("CASE_TIME_SCALE", "3"))
+CASE_S = 2.0 * float(os.environ.get("CASE_TIME_SCALE", "5"))
 #: peak memory growth of the whole suite
 GROWTH_KB = 500 << 10
 
