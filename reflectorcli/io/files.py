@@ -62,10 +62,6 @@ def check_size(path: str | os.PathLike[str], what: str = "file") -> int:
         raise InputError.single(file, f"cannot read: {exc.strerror}") from None
     if p.is_dir():  # a ROS 2 bag: its message files (other files in the folder are not read)
         size = sum(f.stat().st_size for f in p.iterdir() if f.suffix in _BAG_FILES and f.is_file())
-        if (p / "metadata.yaml").is_file():  # read by rosbags: its aliases counted first, as for every YAML
-            from reflectorcli.io.yamlio import load_marked
-
-            load_marked(p / "metadata.yaml", what="bag metadata file", example_key="rosbag2_bagfile_information")
     else:
         size = st.st_size
     cap = _cap(what)

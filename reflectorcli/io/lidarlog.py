@@ -85,6 +85,10 @@ def read_bag(path: str | os.PathLike[str], *, topic: str | None = None) -> list[
     bag = _ros2_bag_dir(p) or p
     file = str(p)
     check_size(bag, "log")
+    if bag.is_dir() and (bag / "metadata.yaml").is_file():  # read by rosbags: its aliases counted first
+        from reflectorcli.io.yamlio import load_marked
+
+        load_marked(bag / "metadata.yaml", what="bag metadata file", example_key="rosbag2_bagfile_information")
     frames: list[LaserFrame] = []
     try:
         with AnyReader([bag]) as reader:
