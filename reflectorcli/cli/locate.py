@@ -11,6 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from ..errors import UsageError
 from .common import EXIT_FAIL, EXIT_OK, app, err, handled, out
 
 __all__ = ["locate_cmd"]
@@ -58,6 +59,12 @@ def locate_cmd(
         from reflectorcli.localize.output import locate_json, locate_scan_set
         from reflectorcli.planning.placement import load_reflector_source
 
+        from reflectorcli.io.kinds import refuse_other_kind, sniff
+
+        if sniff(layout_file) == "scans" and sniff(scans_file) in ("layout", "map"):
+            raise UsageError(f"the two files are swapped: '{layout_file}' is the scans file and '{scans_file}' "
+                             "the layout", hint=f"reflectorcli locate {scans_file} {layout_file}")
+        refuse_other_kind(layout_file, ("layout", "map"), takes="locate takes LAYOUT SCANS.json")
         t0 = time.perf_counter()
         lay, lidar, warning = load_reflector_source(layout_file)
         if warning and range_noise_m is None and bearing_noise_deg is None:

@@ -124,7 +124,13 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
                   "named nodes): ties fall back to reflectors already mounted (the first reflector has none); "
                   "add surveyed marks under `references:` in the map")
     if len(sp) and sp.untied:
-        err.print(f"[yellow]warning:[/yellow] {sp.untied:,} of {len(sp):,} reflectors have no tie: no reference "
+        import numpy as np
+        from rich.markup import escape
+
+        rows = np.flatnonzero(np.isnan(sp.tie_dist[:, 0]))
+        named = ", ".join(f"{plan.ids[int(sp.order[r])]} (seq {int(r) + 1})" for r in rows[:3])
+        named += f" and {len(rows) - 3:,} more" if len(rows) > 3 else ""
+        err.print(f"[yellow]warning:[/yellow] {sp.untied:,} of {len(sp):,} reflectors have no tie ({escape(named)}): no reference "
                   f"point, named node or already-mounted reflector within {sp.max_tie:g} m (survey.max_tie_m) on "
                   "a clear line; add surveyed marks (columns, wall marks) under `references:` in the map")
     if len(sp) and sp.reflector_ties:

@@ -45,6 +45,9 @@ def read_drawing(path: str | os.PathLike[str]) -> Any:
         raise InputError.single(file, "is a directory, not a DXF file") from None
     except OSError as exc:
         raise InputError.single(file, f"cannot read: {exc.strerror or exc}") from None
+    from ..io.kinds import refuse_other_kind
+
+    refuse_other_kind(p, "dxf", takes="import-dxf takes PLAN.dxf")
     if not head.strip():
         raise InputError.single(file, "file is empty, not a DXF drawing",
                                 hint="export the drawing from the CAD tool as DXF (ASCII or binary)")

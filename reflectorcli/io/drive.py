@@ -68,6 +68,9 @@ def read_drive(path: str | os.PathLike[str], *, topic: str | None = None, odom_t
     file = str(p)
     if not p.exists():
         raise InputError.single(file, "bag not found", hint="check the path")
+    from reflectorcli.io.kinds import refuse_other_kind
+
+    refuse_other_kind(p, "bag", takes="map-reflectors takes BAG --map MAP")
     frames = read_bag(p, topic=topic)
     bag = p.parent if p.suffix in (".db3", ".mcap") and (p.parent / "metadata.yaml").exists() else p
     check_size(bag, "bag")

@@ -66,6 +66,9 @@ def read_log(path: str | os.PathLike[str], *, topic: str | None = None) -> list[
     p = Path(path)
     if not p.exists():
         raise InputError.single(str(p), "log not found", hint="check the path")
+    from reflectorcli.io.kinds import refuse_other_kind
+
+    refuse_other_kind(p, ("bag", "lidar-csv"), takes="a lidar log (a ROS 1/2 bag or a CSV log) is expected here")
     if p.suffix.lower() == ".csv":
         return read_csv(p)
     if p.suffix == ".bag" or _ros2_bag_dir(p) is not None:

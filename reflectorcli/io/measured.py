@@ -161,7 +161,10 @@ def parse_measured(text: str, *, file: str = "<measured>") -> Measured:
 
 def read_measured(path: str | os.PathLike[str]) -> Measured:
     """Read MEASURED.csv from ``path``; see :func:`parse_measured`."""
+    from reflectorcli.io.kinds import refuse_other_kind
+
     file = str(path)
     text = read_text(path, "measured positions file", hint="save the spreadsheet as 'CSV UTF-8'")
+    refuse_other_kind(path, "measured", takes="survey --check takes MEASURED.csv")
     return parse_measured(text, file=file)
 

@@ -192,7 +192,11 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
             priors = pdeg.copy()
             priors[:, 2] = np.radians(pdeg[:, 2])  # the same product as math.radians
             return _scan_set(file, priors, flat, counts)
-    # anything that does not decode or check: the slow second pass, json.loads value by value, to say where
+    # anything that does not decode or check: the slow second pass, json.loads value by value, to say where;
+    # first, a map, layout, bag... given here is named as what it is
+    from reflectorcli.io.kinds import refuse_other_kind
+
+    refuse_other_kind(path, "scans", takes="locate takes LAYOUT SCANS.json")
     try:
         text = raw.decode("utf-8").replace("\r\n", "\n").replace("\r", "\n")  # as read_text() would
     except UnicodeDecodeError as exc:

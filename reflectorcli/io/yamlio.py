@@ -124,6 +124,11 @@ def load_marked(path: str | os.PathLike[str], *, what: str = "file", example_key
     document, or a document that is not a mapping.
     """
     file = str(path)
+    expected = {"map file": "map", "mission file": "mission", "layout file": "layout"}.get(what)
+    if expected is not None:  # a scans file, a DXF, a bag... where a map is expected: say so, not 12 schema errors
+        from reflectorcli.io.kinds import refuse_other_kind
+
+        refuse_other_kind(path, expected)
     text = read_text(path, what)
     try:
         root = yaml.compose(text, Loader=_Loader)

@@ -286,11 +286,41 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
         spec = validate(MissionFile, marked)
     except InputError as schema_error:
         # report unknown start and goal nodes too, when the map itself can be read: all at once
-        more = _node_issues_of_raw(marked, Path(path))
+        more = _node_issues_of_raw(marked, Path(path)) + _issues_beside(schema_error, marked, Path(path))
         if more:
             raise InputError([*schema_error.issues, *more]) from None
         raise
     return _build(spec, Path(path), marked, None, None)
+
+
+def _issues_beside(schema_error: InputError, marked: Marked, path: Path) -> list[Issue]:
+    """The semantic problems of a mission whose schema check failed (a bad start case beside a
+    misspelt key): the keys in error are dropped, so their defaults apply, and the rest goes
+    through the checks of :func:`_build`. Nothing when what is left is not a valid mission."""
+    import re
+
+    data = copy.deepcopy(marked.data)
+    dropped: list[str] = []
+    for issue in schema_error.issues:
+        loc: list[str | int] = [int(i) if i else k for k, i in re.findall(r"([^.\[\]]+)|\[(\d+)\]", issue.path)]
+        while loc and isinstance(loc[-1], int):  # drop the list's key, not one item (no shifting)
+            loc.pop()
+        parent: Any = data
+        for part in loc[:-1]:
+            parent = parent.get(part) if isinstance(parent, dict) else None
+        if not loc or not isinstance(parent, dict) or loc[-1] not in parent:
+            continue
+        del parent[loc[-1]]
+        dropped.append(format_path(loc))
+    try:
+        spec = MissionFile.model_validate(data)
+        _build(spec, path, marked, None, None)
+    except InputError as exc:
+        return [i for i in exc.issues
+                if not any(i.path == d or i.path.startswith((d + ".", d + "[")) for d in dropped)]
+    except Exception:  # what is left is not a mission (a required key in error): the schema errors stand
+        return []
+    return []
 
 
 def _node_issues_of_raw(marked: Marked, path: Path) -> list[Issue]:
