@@ -25,7 +25,7 @@ from .common import (
     parse_levels,
     refuse_clobber,
 )
-from .progress import progress_bar
+from .progress import Quiet, progress_bar
 
 __all__ = ["batch_cmd"]
 
@@ -51,6 +51,7 @@ def batch_cmd(
     plot: Annotated[Optional[Path], typer.Option("--plot", metavar="FILE.svg|png",
                                                  help="Histogram of the errors (with --study: errors against the level).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Run a mission many times with seeds mission seed + i and the random disturbances its
     batch.randomize section declares; report success rate, cross-track and position error

@@ -19,7 +19,7 @@ from .common import (
     out,
     refuse_clobber,
 )
-from .progress import StageProgress
+from .progress import Quiet, StageProgress
 
 __all__ = ["check_cmd"]
 
@@ -58,6 +58,7 @@ def check_cmd(
         "--step-m", metavar="S", min=0.0,
         help="Sample spacing of the geometry grading (default: a tenth of the grid spacing, at most 0.1 m). "
              "Visibility gaps are exact whatever the step.")] = None,
+    quiet: Quiet = False,
 ) -> None:
     """Prove every road is covered: from every point of every road, in both directions, at least
     two reflectors ahead and three in all must be visible (range, full hit, line of sight), the

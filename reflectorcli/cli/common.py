@@ -57,8 +57,10 @@ class _LazyConsole:
             from rich.console import Console
 
             settings = dict(self._settings)
-            if settings.pop("width_when_piped", None) is not None and not sys.stdout.isatty():
-                settings["width"] = 120
+            piped_width = settings.pop("width_when_piped", None)
+            # COLUMNS set by the user (or a test) wins: the tables must fit what was asked for
+            if piped_width is not None and not sys.stdout.isatty() and not os.environ.get("COLUMNS"):
+                settings["width"] = piped_width
             self._console = Console(**settings)
         return self._console
 
@@ -177,5 +179,6 @@ def note_first_compile() -> None:
     from reflectorcli.sim.lidar_kernel import kernels_cached
 
     if not kernels_cached():
-        err.print("compiling the simulator's kernels (the first run on this machine; cached afterwards, "
-                  "10–20 s) ...", markup=False)
+        # one whole line, written before any progress display starts: never wrapped at the console's
+        # width nor cut by a bar's redraw
+        _print_error("compiling the simulator's kernels (the first run on this machine; cached afterwards, 10–20 s) ...")

@@ -122,7 +122,7 @@ def _esc(text: str) -> str:
 
 def _summary(imp: Any, topo: Any, output: Path, elapsed: float) -> Any:
     from rich.console import Group
-    from rich.table import Table
+    from reflectorcli.report.console import FitTable
     from rich.text import Text
 
     head = Text.assemble(
@@ -130,7 +130,7 @@ def _summary(imp: Any, topo: Any, output: Path, elapsed: float) -> Any:
         f"{imp.units} drawing · {len(topo.obstacles):,} obstacles ({len(imp.obstacles):,} entries) · "
         f"{len(topo.roads):,} roads · {len(topo.references):,} references · {len(imp.left_out):,} left out · "
         f"{elapsed:.2f} s")
-    table = Table(show_edge=False)
+    table = FitTable(show_edge=False)
     for col, just in (("layer", "left"), ("role", "left"), ("kind", "left"), ("entities", "right"),
                       ("imported", "right"), ("left out", "right")):
         table.add_column(col, justify=just)  # type: ignore[arg-type]

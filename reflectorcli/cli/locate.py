@@ -87,7 +87,7 @@ def locate_cmd(
             sys.stdout.write(locate_json(batches, loc.ids_of))  # emit_json's bytes, encoded by msgspec
             sys.stdout.flush()
             raise typer.Exit(code)
-        from rich.table import Table
+        from reflectorcli.report.console import FitTable
 
         from reflectorcli.localize.localizer import REASONS
 
@@ -96,7 +96,7 @@ def locate_cmd(
         code_all = np.concatenate([fb.code for fb in batches]) if batches else np.zeros(0, np.int64)
         std_all = np.concatenate([fb.std_m for fb in batches]) if batches else np.zeros(0)
         shown = [fb.fix(i) for fb in batches for i in range(min(len(fb), max_rows))][:max_rows]
-        tab = Table(title=f"{S:,} scans · {n_ok:,} fixed · {S - n_ok:,} refused · "
+        tab = FitTable(title=f"{S:,} scans · {n_ok:,} fixed · {S - n_ok:,} refused · "
                           f"{len(lay):,} reflectors · {(t2 - t1) * 1e3:.1f} ms to fix (load {(t1 - t0) * 1e3:.0f} ms)",
                     title_justify="left", show_edge=False)
         for col in ("scan", "ok", "x m", "y m", "heading °", "std mm", "used", "rejected", "reason"):

@@ -9,6 +9,7 @@ from typing import Annotated, Optional
 import typer
 
 from .common import EXIT_FAIL, app, check_plot, check_writable, emit_json, handled, out, refuse_clobber
+from .progress import Quiet
 
 
 @app.command("map-reflectors")
@@ -31,6 +32,7 @@ def map_reflectors_cmd(
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
     plot: Annotated[Optional[Path], typer.Option("--plot", metavar="F.svg|png",
                                                  help="Plan against estimate, deviation arrows magnified.")] = None,
+    quiet: Quiet = False,
 ) -> None:
     """Map the reflectors of a site from one drive: detections associated with the plan from the
     odometry, then one joint least-squares adjustment of the poses and the reflector positions

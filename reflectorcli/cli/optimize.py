@@ -9,7 +9,7 @@ import typer
 
 from ..errors import UsageError
 from .common import EXIT_FAIL, app, check_plot, check_writable, emit_json, err, handled, out, refuse_clobber
-from .progress import StageProgress
+from .progress import Quiet, StageProgress
 
 __all__ = ["optimize_cmd"]
 
@@ -35,6 +35,7 @@ def optimize_cmd(
     time_limit_s: Annotated[Optional[float], typer.Option(
         "--time-limit-s", metavar="T", min=0.0,
         help="Stop after about T seconds with the best layout found so far (marked as such).")] = None,
+    quiet: Quiet = False,
 ) -> None:
     """Design the sparsest layout that passes `check`: candidates are the paper rule's spots plus
     the map's `mounts:`, `keep:` spots and charger/station corners are always used; a set

@@ -20,6 +20,7 @@ from .common import (
     out,
     refuse_clobber,
 )
+from .progress import Quiet
 
 
 @app.command("run")
@@ -41,6 +42,7 @@ def run_cmd(
                                             help="ros2: DIR is the bag directory; ros1: a .bag file.")] = "ros2",
     bag_storage: Annotated[str, typer.Option("--bag-storage", metavar="sqlite3|mcap",
                                              help="Storage of a ROS 2 bag.")] = "sqlite3",
+    quiet: Quiet = False,
 ) -> None:
     """Dry-run a mission the way the paper's AGV drives it: calibration on the start node, dead
     reckoning with lidar fixes, mismatch handling, and the limit or PID road-centring correction.
@@ -69,11 +71,10 @@ def run_cmd(
                 raise UsageError(f"unknown --bag-format '{bag_format}' or --bag-storage '{bag_storage}'",
                                  hint="--bag-format ros2|ros1, --bag-storage sqlite3|mcap")
             refuse_clobber([("bag", bag_target(bag, bag_format))], list(mission.input_files))
-            stage = StageProgress("bag")
-            result, bag_path = record_run(mission, bag, fmt=bag_format, storage=bag_storage, seed=seed, scheme=None if scheme is None else scheme.value,
-                                          record_trace=trace is not None or plot is not None,
-                                          progress=lambda k, n: stage("writing", k / max(n, 1)))
-            stage.close()
+            with StageProgress("bag") as stage:
+                result, bag_path = record_run(mission, bag, fmt=bag_format, storage=bag_storage, seed=seed, scheme=None if scheme is None else scheme.value,
+                                              record_trace=trace is not None or plot is not None,
+                                              progress=lambda k, n: stage("writing", k / max(n, 1)))
         else:
             result = simulate(mission, seed=seed, scheme=None if scheme is None else scheme.value, record_trace=trace is not None or plot is not None)
         if trace is not None:

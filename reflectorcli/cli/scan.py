@@ -12,6 +12,7 @@ from reflectorcli.units import json_float
 
 from ..errors import UsageError
 from .common import app, emit_json, err, handled, out
+from .progress import Quiet
 
 __all__ = ["scan_cmd", "parse_prior"]
 
@@ -51,6 +52,7 @@ def scan_cmd(
                                                    "later frames start from the previous fix.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
     max_rows: Annotated[int, typer.Option("--rows", min=1, help="Rows of the table (without --json).")] = 30,
+    quiet: Quiet = False,
 ) -> None:
     """Find reflectors in a real lidar log: intensity threshold (given or chosen from the data),
     clusters of neighbouring beams, centre of a cylinder of known radius (range to the centre,
@@ -85,7 +87,10 @@ def scan_cmd(
             loc = Localizer.from_layout(lay, lidar)
         radius = radius_m if radius_m is not None else (lay.diameter / 2 if lay is not None else DEFAULT_RADIUS_M)
         frames = read_log(log, topic=topic)
-        res = scan_log(frames, radius=radius, threshold=threshold)
+        from .progress import progress_bar
+
+        with progress_bar(len(frames), f"scan: reflectors in {len(frames):,} frames") as advance:
+            res = scan_log(frames, radius=radius, threshold=threshold, progress=lambda k, n: advance())
         for w in res.warnings:
             err.print(f"warning: {w}", markup=False)
         fixes: list[dict[str, Any]] = []
@@ -118,13 +123,13 @@ def scan_cmd(
                 obj["fixes"] = fixes
             emit_json(obj)
             return
-        from rich.table import Table
+        from reflectorcli.report.console import FitTable
 
         n_det = np.array([len(d) for d in res.detections], int)
         thr = f"{res.threshold:g}" if math.isfinite(res.threshold) else "none"
         out.print(f"[bold]{log}[/]  {len(frames):,} frames · {int(n_det.sum()):,} reflector detections · "
                   f"threshold {thr} ({res.threshold_method}) · radius {radius * 1e3:g} mm")
-        tab = Table(show_edge=False)
+        tab = FitTable(show_edge=False)
         for col in ("frame", "t s", "range m", "bearing °", "hits", "intensity", "surface m"):
             tab.add_column(col, justify="right")
         shown = 0

@@ -20,6 +20,7 @@ from .common import (
     out,
     refuse_clobber,
 )
+from .progress import Quiet
 
 
 
@@ -53,6 +54,7 @@ def survey_cmd(
         "--imk-subtype", metavar="N",
         help="Landmark subtype code on every imk line (default: each reflector's own, 2 cylinder, 1 flat).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Survey sheets for the people who mount the reflectors, and the as-built check afterwards.
 
@@ -103,7 +105,6 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
         SURVEY_FORMATS,
         parse_formats,
         survey_file_name,
-        write_survey,
     )
     from reflectorcli.survey.plan import survey_plan
 
@@ -118,7 +119,19 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
     for fmt in wanted:
         check_writable(output_dir / survey_file_name(plan.map_name, fmt), f"{fmt} sheet")
     refuse_clobber([(f"{fmt} sheet", output_dir / survey_file_name(plan.map_name, fmt)) for fmt in wanted], inputs)
-    sp = survey_plan(topo, plan, zone_size=(float(zone_m[0]), float(zone_m[1])))
+    from .progress import StageProgress
+
+    with StageProgress("survey") as stage:
+        stage("the walk, the zones and the ties", 0.0)
+        sp = survey_plan(topo, plan, zone_size=(float(zone_m[0]), float(zone_m[1])))
+        stage(f"writing {', '.join(wanted)}", 0.5)
+        written = _warn_and_write(sp, plan, wanted, output_dir, imk)
+    _report_sheets(sp, plan, written, json_out)
+
+
+def _warn_and_write(sp, plan, wanted, output_dir, imk):  # type: ignore[no-untyped-def]
+    from reflectorcli.survey.formats import write_survey
+
     if len(sp) and len(sp.refs) < 2:
         err.print(f"[yellow]warning:[/yellow] the map has {len(sp.refs)} reference point(s) (map `references` and "
                   "named nodes): ties fall back to reflectors already mounted (the first reflector has none); "
@@ -139,9 +152,12 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
                   "with its seq. "
                   "Marks under `references:` near them shorten the chain")
     try:
-        written = write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
+        return write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
     except OSError as exc:
         raise UsageError(f"cannot write the sheets into '{output_dir}': {exc.strerror or exc}") from None
+
+
+def _report_sheets(sp, plan, written, json_out):  # type: ignore[no-untyped-def]
     if json_out:
         import hashlib  # here: loading OpenSSL is a noticeable part of every command's start-up
 
@@ -155,11 +171,11 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
                        "sha256": hashlib.sha256(path.read_bytes()).hexdigest()} for fmt, path, size in written],
         })
         return
-    from rich.table import Table
+    from reflectorcli.report.console import FitTable
 
     out.print(f"[bold]Survey[/bold] [bold cyan]{plan.map_name}[/bold cyan]  {len(sp):,} reflectors in walking order · "
               f"{len(sp.zones)} zones · walk {sp.walk_length_m:,.0f} m · {len(sp.refs)} reference points")
-    table = Table(show_edge=False)
+    table = FitTable(show_edge=False)
     table.add_column("format")
     table.add_column("file")
     table.add_column("bytes", justify="right")

@@ -19,7 +19,7 @@ from .common import (
     parse_levels,
     refuse_clobber,
 )
-from .progress import progress_bar
+from .progress import Quiet, progress_bar
 
 __all__ = ["tune_cmd"]
 
@@ -48,6 +48,7 @@ def tune_cmd(
     log: Annotated[Optional[Path], typer.Option("--log", metavar="RUNS.csv",
                                                 help="Every tuning run, one CSV row each, written as runs complete.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Tune the PID road-centring gains the paper's way: Kp alone first, then a small Ki raised
     slowly, then Kd - each candidate scored over several seeds and the mission's disturbances,

@@ -104,7 +104,7 @@ def refuse_other_kind(path: str | os.PathLike[str], expected: str | tuple[str, .
     >>> refuse_other_kind("maps/paper-1m.yaml", "scans", takes="locate takes LAYOUT SCANS.json")
     Traceback (most recent call last):
     ...
-    reflectorcli.errors.InputError: maps/paper-1m.yaml:1: <file>: this is a map file, not a scans file (SCANS.json); locate takes LAYOUT SCANS.json
+    reflectorcli.errors.InputError: maps/paper-1m.yaml:4: grid: this is a map file, not a scans file (SCANS.json); locate takes LAYOUT SCANS.json
         hint: commands take it first: `reflectorcli check MAP`, `layout MAP`, `survey MAP`
     """
     wanted_kinds = (expected,) if isinstance(expected, str) else expected
@@ -113,4 +113,22 @@ def refuse_other_kind(path: str | os.PathLike[str], expected: str | tuple[str, .
         return
     names = " or ".join(describe(k) for k in wanted_kinds)
     wanted = takes or f"{names} is expected here"
-    raise InputError.single(str(path), f"this is {describe(kind)}, not {names}; {wanted}", hint=KINDS[kind][1])
+    line, key = _telltale(Path(path), kind)
+    raise InputError.single(str(path), f"this is {describe(kind)}, not {names}; {wanted}", line=line, path=key,
+                            hint=KINDS[kind][1])
+
+
+#: The key that gives a YAML or JSON kind away, where the message points.
+_TELLTALE = {"layout": "kind", "mission": "map", "map": "grid", "scans": "scans"}
+
+
+def _telltale(path: Path, kind: str) -> tuple[int, str]:
+    key = _TELLTALE.get(kind)
+    head = _head(path) if key is not None and not path.is_dir() else None
+    if key is None or not head:
+        return 1, "<file>"
+    text = head.decode("utf-8", errors="replace")
+    found = re.search(rf'^"?{key}"?\s*:' if kind != "scans" else rf'"{key}"\s*:', text, re.MULTILINE)
+    if found is None:
+        return 1, "<file>"
+    return text.count("\n", 0, found.start()) + 1, key

@@ -19,7 +19,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -240,8 +240,10 @@ def extract_reflectors(frame: LaserFrame, *, radius: float, threshold: float) ->
                       np.array(out_i, float), np.array(out_s, float), rejected)
 
 
-def scan_log(frames: Sequence[LaserFrame], *, radius: float, threshold: float | None = None) -> ScanResult:
-    """Extract reflectors from every frame; threshold chosen from the log when not given."""
+def scan_log(frames: Sequence[LaserFrame], *, radius: float, threshold: float | None = None,
+             progress: Callable[[int, int], None] | None = None) -> ScanResult:
+    """Extract reflectors from every frame; threshold chosen from the log when not given.
+    ``progress(done, total)`` is called after each frame."""
     warnings: list[str] = []
     if threshold is None:
         thr, method = choose_threshold(frames)
@@ -251,7 +253,11 @@ def scan_log(frames: Sequence[LaserFrame], *, radius: float, threshold: float | 
         thr, method = float(threshold), "given"
     if frames and all(np.isnan(f.intensities).all() for f in frames):
         warnings.append("the log has no intensities: reflectors cannot be told from other surfaces")
-    dets = tuple(extract_reflectors(f, radius=radius, threshold=thr) if math.isfinite(thr)
-                 else Detections(*(np.zeros(0),) * 2, np.zeros(0, np.int64), *(np.zeros(0),) * 2)
-                 for f in frames)
+    found: list[Detections] = []
+    for f in frames:
+        found.append(extract_reflectors(f, radius=radius, threshold=thr) if math.isfinite(thr)
+                     else Detections(*(np.zeros(0),) * 2, np.zeros(0, np.int64), *(np.zeros(0),) * 2))
+        if progress is not None:
+            progress(len(found), len(frames))
+    dets = tuple(found)
     return ScanResult(tuple(frames), dets, thr, method, radius, tuple(warnings))

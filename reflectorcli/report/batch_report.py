@@ -13,16 +13,24 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from rich.console import Group, RenderableType
-from rich.table import Table
 from rich.text import Text
+
+from .console import FitTable
 
 __all__ = ["batch_summary", "study_summary", "tune_summary", "plot_batch", "plot_study"]
 
 
-def _m(v: Any, digits: int = 4) -> str:
+def _num(v: Any, digits: int = 4) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
     return f"{v:.{digits}f}"
+
+
+def _mm(v: Any) -> str:
+    """A length in metres shown in millimetres (tracking and position errors: one unit for them all)."""
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "–"
+    return f"{1000 * v:.1f}"
 
 
 def _pct(v: Any) -> str:
@@ -40,23 +48,23 @@ def batch_summary(stats: Mapping[str, Any], *, mission: str, executor: str = "",
         f" · {executor} x{workers}" if executor else "",
         f" · {stats['wall_time_s']:.1f} s",
     )
-    table = Table(show_edge=False, title="Errors over the runs", title_justify="left")
+    table = FitTable(title="Errors over the runs, mm")
     table.add_column("figure")
     for col in ("p50", "p95", "max"):
         table.add_column(col, justify="right")
-    for key, label in (("cross_track_rms_m", "cross-track RMS m"), ("cross_track_max_m", "cross-track max m"),
-                       ("position_rms_m", "position RMS m"), ("final_position_error_m", "final position error m")):
+    for key, label in (("cross_track_rms_m", "cross-track RMS"), ("cross_track_max_m", "cross-track max"),
+                       ("position_rms_m", "position RMS"), ("final_position_error_m", "final position error")):
         p = stats.get(key)
         if p:
-            table.add_row(label, _m(p["p50"]), _m(p["p95"]), _m(p["max"]))
+            table.add_row(label, _mm(p["p50"]), _mm(p["p95"]), _mm(p["max"]))
     me = stats["mismatch_events"]
     parts: list[RenderableType] = [head, table,
-                                   Text(f"mismatch events per run: mean {_m(me['mean'], 2)}, max {_m(me['max'], 0)}")]
+                                   Text(f"mismatch events per run: mean {_num(me['mean'], 2)}, max {_num(me['max'], 0)}")]
     if stats.get("interrupted"):
         parts.append(Text(f"interrupted: {n} of {stats.get('planned', n)} runs finished", style="yellow"))
     errors = stats.get("errors") or []
     if errors:
-        t = Table(show_edge=False, title=f"Runs that raised ({len(errors)})", title_justify="left")
+        t = FitTable(title=f"Runs that raised ({len(errors)})")
         for col in ("run", "seed", "error"):
             t.add_column(col)
         for e in errors[:20]:
@@ -73,46 +81,46 @@ def batch_summary(stats: Mapping[str, Any], *, mission: str, executor: str = "",
 
 def study_summary(study: Mapping[str, Any], *, mission: str) -> RenderableType:
     """One row per level of a robustness study: success rate and errors against the level."""
-    table = Table(show_edge=False, title=f"Study '{study['study']}' of {mission}: {study['parameter']} = "
-                  f"{study['label']}", title_justify="left")
-    table.add_column("level", justify="right")
     schemes = any("scheme" in lv for lv in study["levels"])
+    table = FitTable(title=f"Study '{study['study']}' of {mission}: {study['parameter']} = {study['label']}; "
+                     "errors in mm (xt = cross-track, pos = position)", keys=2 if schemes else 1)
+    table.add_column("level", justify="right")
     if schemes:
         table.add_column("scheme")
-    for col in ("runs", "success", "xt RMS p50 m", "xt RMS p95 m", "xt max m", "pos RMS p50 m",
-                "pos RMS p95 m", "false returns", "rejected", "mismatch mean", "raised"):
+    for col in ("runs", "success", "xt RMS p50", "xt RMS p95", "xt max", "pos RMS p50",
+                "pos RMS p95", "false returns", "rejected", "mismatch mean", "raised"):
         table.add_column(col, justify="right")
     for lv in study["levels"]:
         table.add_row(f"{lv['level']:g}", *([str(lv.get("scheme", ""))] if schemes else []), str(lv["runs"]),
                       _pct(lv["success_rate"]),
-                      _m(lv["cross_track_rms_m"]["p50"]), _m(lv["cross_track_rms_m"]["p95"]),
-                      _m(lv["cross_track_max_m"]["max"]), _m(lv["position_rms_m"]["p50"]),
-                      _m(lv["position_rms_m"]["p95"]), _m(lv["false_returns"]["mean"], 0),
-                      _m(lv["false_rejected"]["mean"], 0), _m(lv["mismatch_events"]["mean"], 2),
+                      _mm(lv["cross_track_rms_m"]["p50"]), _mm(lv["cross_track_rms_m"]["p95"]),
+                      _mm(lv["cross_track_max_m"]["max"]), _mm(lv["position_rms_m"]["p50"]),
+                      _mm(lv["position_rms_m"]["p95"]), _num(lv["false_returns"]["mean"], 0),
+                      _num(lv["false_rejected"]["mean"], 0), _num(lv["mismatch_events"]["mean"], 2),
                       str(len(lv["errors"])))
     return table
 
 
 def tune_summary(result: Mapping[str, Any], *, mission: str) -> RenderableType:
     """The tuning stages (each candidate, its score) and the before/after figures."""
-    steps = Table(show_edge=False, title=f"Tuning {mission}: Kp alone, then Ki, then Kd", title_justify="left")
-    for col in ("stage", "value", "kp", "ki", "kd", "xt RMS m", "xt p95 m", "effort °/m", "ok", "score", ""):
+    steps = FitTable(title=f"Tuning {mission}: Kp alone, then Ki, then Kd; cross-track (xt) and score in mm")
+    for col in ("stage", "value", "kp", "ki", "kd", "xt RMS", "xt p95", "effort °/m", "ok", "score", ""):
         steps.add_column(col, justify="left" if col in ("stage", "") else "right")
     for s in result["steps"]:
         steps.add_row(s["stage"], f"{s['value']:g}", f"{s['gains_kp']:g}", f"{s['gains_ki']:g}", f"{s['gains_kd']:g}",
-                      _m(s["cross_track_rms_m"]), _m(s["cross_track_p95_m"]), _m(s["effort_deg_per_m"], 2),
-                      f"{s['ok']}/{s['runs']}", _m(s["score"]), "kept" if s["accepted"] else "")
-    cmp_ = Table(show_edge=False, title="Held-out seeds (not used for tuning)", title_justify="left")
+                      _mm(s["cross_track_rms_m"]), _mm(s["cross_track_p95_m"]), _num(s["effort_deg_per_m"], 2),
+                      f"{s['ok']}/{s['runs']}", _mm(s["score"]), "kept" if s["accepted"] else "")
+    cmp_ = FitTable(title="Held-out seeds (not used for tuning); cross-track (xt) in mm")
     cmp_.add_column("")
-    for col in ("kp", "ki", "kd", "xt RMS m", "xt p95 m", "xt max m", "heading RMS °", "effort °/m", "ok"):
+    for col in ("kp", "ki", "kd", "xt RMS", "xt p95", "xt max", "heading RMS °", "effort °/m", "ok"):
         cmp_.add_column(col, justify="right")
     start, before, after = result["start"], result["before"], result["after"]
     for label, gains, fig in (("mission's gains", start, before), ("tuned gains", result, after)):
         if fig is None:
             continue
         cmp_.add_row(label, f"{gains['kp']:g}", f"{gains['ki']:g}", f"{gains['kd']:g}",
-                     _m(fig["cross_track_rms_m"]), _m(fig["cross_track_p95_m"]), _m(fig["cross_track_max_m"]),
-                     _m(fig["heading_rms_deg"], 2), _m(fig["effort_deg_per_m"], 2), f"{fig['ok']}/{fig['runs']}")
+                     _mm(fig["cross_track_rms_m"]), _mm(fig["cross_track_p95_m"]), _mm(fig["cross_track_max_m"]),
+                     _num(fig["heading_rms_deg"], 2), _num(fig["effort_deg_per_m"], 2), f"{fig['ok']}/{fig['runs']}")
     parts: list[RenderableType] = [steps, cmp_]
     imp = result.get("improvement")
     if imp is not None:

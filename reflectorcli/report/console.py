@@ -1,15 +1,147 @@
-"""Terminal summaries (rich renderables) of library results. Builds renderables; never prints."""
+"""Terminal summaries (rich renderables) of library results. Builds renderables; never prints.
+
+:class:`FitTable` is the table of every command's terminal output: it never cuts a number. At
+render time it knows the terminal's width; a header wraps at its spaces, and when the columns
+still do not fit, they are stacked: the table is printed as several tables one under the other,
+each repeating the key columns (the row's name), each within the width.
+"""
 
 from __future__ import annotations
 
-from rich.console import Group, RenderableType
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from rich.cells import cell_len
+from rich.console import Console, ConsoleOptions, Group, RenderableType
 from rich.table import Table
 from rich.text import Text
 
 from reflectorcli.model.layout import Layout
 from reflectorcli.model.topology import Topology, fmt_num
 
-__all__ = ["layout_summary"]
+__all__ = ["layout_summary", "FitTable"]
+
+Justify = Literal["default", "left", "center", "right", "full"]
+
+
+@dataclass
+class _Col:
+    header: str
+    justify: Justify
+    style: str | None
+    no_wrap: bool
+
+
+@dataclass
+class _Row:
+    cells: tuple[RenderableType, ...]
+    end_section: bool
+    style: str | None
+
+
+def _cell_width(cell: RenderableType, wrap: bool) -> int:
+    """Narrowest width that cuts nothing of a cell (a str or a Text): its widest line, or with
+    ``wrap`` its longest word (prose wraps at spaces; a number has none). Other renderables: 1."""
+    if isinstance(cell, str):
+        try:
+            cell = Text.from_markup(cell)  # rich renders a str cell's markup: "[green]yes[/]" is 3 wide
+        except Exception:  # not valid markup: rich prints it as it is
+            cell = Text(cell)
+    if not isinstance(cell, Text):
+        return 1
+    plain = cell.plain
+    # only prose wraps (at its spaces): "114 / 114" or "CHG1 → P1" are kept whole
+    parts = plain.split() if wrap and any(c.isalpha() for c in plain) and len(plain.split()) > 2 else plain.split("\n")
+    return max((cell_len(p) for p in parts), default=0)
+
+
+class FitTable:
+    """A rich table that fits the console's width without cutting a cell: headers wrap at their
+    spaces, and when that is not enough the columns are stacked in several tables, each with the
+    first ``keys`` columns again. Same ``add_column`` / ``add_row`` as :class:`rich.table.Table`.
+
+    >>> import io
+    >>> from rich.console import Console
+    >>> t = FitTable(title="demo", keys=1)
+    >>> t.add_column("leg", justify="left")
+    >>> for k in range(8):
+    ...     t.add_column(f"figure {k} mm")
+    >>> t.add_row("mission", *(f"{1234.5 + k:.1f}" for k in range(8)))
+    >>> console = Console(width=40, record=True, color_system=None, file=io.StringIO())
+    >>> console.print(t)
+    >>> text = console.export_text()
+    >>> "…" in text, all(f"{1234.5 + k:.1f}" in text for k in range(8))
+    (False, True)
+    """
+
+    def __init__(self, title: str | None = None, *, keys: int = 1, show_edge: bool = False,
+                 title_justify: Justify = "left", **table_options: Any) -> None:
+        self.title = title
+        self.keys = keys
+        self.show_edge = show_edge
+        self.title_justify: Justify = title_justify
+        self.table_options = table_options
+        self.columns: list[_Col] = []
+        self.rows: list[_Row] = []
+
+    def add_column(self, header: str = "", *, justify: Justify = "left", style: str | None = None,
+                   no_wrap: bool = False) -> None:
+        self.columns.append(_Col(header, justify, style, no_wrap))
+
+    def add_row(self, *cells: RenderableType, end_section: bool = False, style: str | None = None) -> None:
+        self.rows.append(_Row(tuple(cells), end_section, style))
+
+    @property
+    def row_count(self) -> int:
+        return len(self.rows)
+
+    def _needs(self) -> list[int]:
+        """Narrowest width of each column (padding included) that cuts no cell and no header word."""
+        needs = []
+        for k, col in enumerate(self.columns):
+            cells = [_cell_width(r.cells[k], not col.no_wrap) for r in self.rows if k < len(r.cells)]
+            words = col.header.split() if not col.no_wrap else [col.header]
+            needs.append(max([*cells, *(cell_len(w) for w in words), 1]) + 2)
+        return needs
+
+    def groups(self, width: int) -> list[list[int]]:
+        """Column indices of each stacked table within ``width`` (the key columns in each)."""
+        needs = self._needs()
+        keys = list(range(min(self.keys, len(self.columns))))
+        key_w = sum(needs[k] for k in keys) + max(len(keys) - 1, 0)
+        groups: list[list[int]] = []
+        current: list[int] = []
+        used = key_w
+        for k in range(len(keys), len(self.columns)):
+            extra = needs[k] + (1 if (keys or current) else 0)
+            if current and used + extra > width:
+                groups.append(keys + current)
+                current, used = [], key_w
+                extra = needs[k] + (1 if keys else 0)
+            current.append(k)
+            used += extra
+        if current or not groups:
+            groups.append(keys + current)
+        return groups
+
+    def _table(self, indices: Sequence[int], title: str | None) -> Table:
+        needs = self._needs()
+        table = Table(title=title, title_justify=self.title_justify, show_edge=self.show_edge, **self.table_options)
+        for k in indices:
+            col = self.columns[k]
+            table.add_column(col.header, justify=col.justify, style=col.style, no_wrap=col.no_wrap,
+                             min_width=needs[k] - 2)
+        for row in self.rows:
+            table.add_row(*(row.cells[k] if k < len(row.cells) else "" for k in indices),
+                          end_section=row.end_section, style=row.style)
+        return table
+
+    def __rich_console__(self, console: Console, options: ConsoleOptions) -> Iterator[RenderableType]:
+        groups = self.groups(options.max_width)
+        for n, indices in enumerate(groups):
+            title = self.title if n == 0 else (f"(continued, {n + 1} of {len(groups)})" if self.title else None)
+            yield self._table(indices, title)
 
 
 def layout_summary(topo: Topology, layout: Layout, *, max_rows: int = 40, elapsed_s: float | None = None) -> RenderableType:
@@ -21,7 +153,7 @@ def layout_summary(topo: Topology, layout: Layout, *, max_rows: int = 40, elapse
         f"{topo.road_length:,.0f} m of road · {len(layout.calibration_nodes):,} calibration nodes",
         *((f" · {elapsed_s:.2f} s",) if elapsed_s is not None else ()),
     )
-    roads = Table(title="Reflectors per road", title_justify="left", show_edge=False)
+    roads = FitTable(title="Reflectors per road", title_justify="left", show_edge=False)
     roads.add_column("road")
     roads.add_column("length m", justify="right")
     roads.add_column("nodes", justify="right")
@@ -44,7 +176,7 @@ def layout_summary(topo: Topology, layout: Layout, *, max_rows: int = 40, elapse
     parts: list[RenderableType] = [head, roads]
     by_reason = layout.dropped_by_reason()
     if layout.dropped:
-        drops = Table(title=f"Dropped spots ({len(layout.dropped)}: "
+        drops = FitTable(title=f"Dropped spots ({len(layout.dropped)}: "
                             + ", ".join(f"{n} {r}" for r, n in by_reason.items() if n) + ")",
                       title_justify="left", show_edge=False)
         for col in ("x", "y", "reason", "by", "road", "node"):
@@ -57,7 +189,7 @@ def layout_summary(topo: Topology, layout: Layout, *, max_rows: int = 40, elapse
     else:
         parts.append(Text("No spot dropped: every planned reflector is placed.", style="green"))
 
-    starts = Table(title="Start nodes (calibration nodes with a role)", title_justify="left", show_edge=False)
+    starts = FitTable(title="Start nodes (calibration nodes with a role)", title_justify="left", show_edge=False)
     starts.add_column("node")
     starts.add_column("x", justify="right")
     starts.add_column("y", justify="right")

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from rich.console import Group, RenderableType
-from rich.table import Table
+from .console import FitTable
 from rich.text import Text
 
 from reflectorcli.model.topology import fmt_num
@@ -50,7 +50,7 @@ def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: fl
         f"{res.samples:,} samples every {fmt_num(res.step)} m",
         *((f" · {elapsed_s:.2f} s",) if elapsed_s is not None else ()),
     )
-    table = Table(title="Per road (both directions: + / -)", title_justify="left", show_edge=False)
+    table = FitTable(title="Per road (both directions: + / -)", title_justify="left", show_edge=False)
     table.add_column("road")
     table.add_column("length m", justify="right")
     table.add_column("min ahead", justify="right")
@@ -84,7 +84,7 @@ def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: fl
 
     if res.gaps:
         by = res.gaps_by_reason()
-        gt = Table(title=f"Gaps ({len(res.gaps)}: " + ", ".join(f"{n} {k}" for k, n in by.items() if n) + ")",
+        gt = FitTable(title=f"Gaps ({len(res.gaps)}: " + ", ".join(f"{n} {k}" for k, n in by.items() if n) + ")",
                    title_justify="left", show_edge=False)
         for col in ("road", "dir", "reason", "from", "to", "length m"):
             gt.add_column(col, justify="right" if col == "length m" else "left")
@@ -113,7 +113,7 @@ def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: fl
     bad = [c for c in res.calibration if not c.ok]
     if res.calibration:
         if bad:
-            ct = Table(title=f"Calibration nodes failing ({len(bad)} of {len(res.calibration)})", title_justify="left",
+            ct = FitTable(title=f"Calibration nodes failing ({len(bad)} of {len(res.calibration)})", title_justify="left",
                        show_edge=False)
             for col in ("node", "x", "y", "visible", "required", "missing / hidden"):
                 ct.add_column(col, justify="right" if col in ("x", "y", "visible", "required") else "left")

@@ -6,7 +6,7 @@ import os
 from typing import TYPE_CHECKING
 
 from rich.console import Group, RenderableType
-from rich.table import Table
+from .console import FitTable
 from rich.text import Text
 
 if TYPE_CHECKING:
@@ -31,7 +31,7 @@ def optimize_summary(res: "OptimizeResult", *, max_rows: int = 40) -> Renderable
     parts.append(Text(f"check: {len(c.gaps)} gap(s), worst position std {c.worst_std * 1000:.2f} mm, "
                       f"association margin {c.association.margin:.3f} m, "
                       f"{len(res.layout.calibration_nodes)} calibration node(s)"))
-    t = Table(title="fewest visible ahead per road (+ / -)", title_justify="left", show_edge=False)
+    t = FitTable(title="fewest visible ahead per road (+ / -)", title_justify="left", show_edge=False)
     t.add_column("road")
     t.add_column("min ahead +", justify="right")
     t.add_column("min ahead -", justify="right")
@@ -41,7 +41,7 @@ def optimize_summary(res: "OptimizeResult", *, max_rows: int = 40) -> Renderable
         t.add_row(f"… {len(res.min_ahead) - max_rows} more", "", "")
     parts.append(t)
     if res.uncovered:
-        u = Table(title="uncovered: no layout from the candidates covers these", title_justify="left",
+        u = FitTable(title="uncovered: no layout from the candidates covers these", title_justify="left",
                   show_edge=False)
         u.add_column("stretch")
         for item in res.uncovered[:max_rows]:

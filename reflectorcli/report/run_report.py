@@ -10,10 +10,11 @@ import os
 from typing import TYPE_CHECKING
 
 from rich.console import Group, RenderableType
-from rich.table import Table
 from rich.text import Text
 
 from reflectorcli.io.files import atomic_write
+
+from .console import FitTable
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..sim import Mission, RunResult
@@ -49,9 +50,9 @@ def run_summary(mission: Mission, result: RunResult) -> RenderableType:
                                                        else "started from the node's pose")),
                  style="" if cal.ok else "yellow")
 
-    tr = Table(title="Tracking: true offset from the road centre, mm (str. = on straights, away from turns; "
-                     "head. = heading error RMS; end = final position error)", title_justify="left", show_edge=False)
-    for col in ("leg", "route", "m", "turns", "RMS", "max", "p95", "str. mean", "str. RMS",
+    tr = FitTable(title="Tracking: true offset from the road centre, mm (str. = on straights, away from turns; "
+                        "head. = heading error RMS; end = final position error)", keys=1)
+    for col in ("leg", "route", "route m", "turns", "RMS", "max", "p95", "str. mean", "str. RMS",
                 "head. °", "time s", "end", "goal", "road"):
         tr.add_column(col, justify="left" if col in ("leg", "route") else "right", no_wrap=col == "route")
     for leg in result.legs:
@@ -67,9 +68,8 @@ def run_summary(mission: Mission, result: RunResult) -> RenderableType:
                f"{result.sim_time_s:.1f}", _mm(result.final_position_error_m), _yes(result.reached_goal),
                _yes(result.on_road), end_section=True)
 
-    lo = Table(title="Localization: fix error against truth, mm; false returns (sunlight) rejected or used; "
-                     "Kalman-gated fixes; mismatch events, slowdowns, recalibrations", title_justify="left",
-               show_edge=False)
+    lo = FitTable(title="Localization: fix error against truth, mm; false returns (sunlight) rejected or used; "
+                        "Kalman-gated fixes; mismatch events, slowdowns, recalibrations", keys=1)
     for col in ("leg", "scans", "fixes", "no fix", "fix RMS", "false", "rejected", "used",
                 "KF gated", "mismatch", "slowdowns", "recal."):
         lo.add_column(col, justify="left" if col == "leg" else "right")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from rich.console import Group, RenderableType
-from rich.table import Table
+from .console import FitTable
 from rich.text import Text
 
 from reflectorcli.model.layout import Layout
@@ -30,7 +30,7 @@ def as_built_summary(check: AsBuiltCheck, *, as_built: Layout | None = None, max
     parts: list[RenderableType] = [head]
     if check.out_of_tolerance:
         worst = sorted(check.out_of_tolerance, key=lambda d: (-d.error_m, d.id))
-        t = Table(title=f"Out of tolerance ({n_out}, worst first)", title_justify="left", show_edge=False)
+        t = FitTable(title=f"Out of tolerance ({n_out}, worst first)", title_justify="left", show_edge=False)
         for col, just in (("id", "left"), ("plan x", "right"), ("plan y", "right"), ("measured x", "right"),
                           ("measured y", "right"), ("dx mm", "right"), ("dy mm", "right"), ("error mm", "right"),
                           ("line", "right")):
@@ -42,7 +42,7 @@ def as_built_summary(check: AsBuiltCheck, *, as_built: Layout | None = None, max
             t.add_row(f"… {n_out - max_rows} more (see --json)", *[""] * 8)
         parts.append(t)
     if check.missing:
-        t = Table(title=f"Missing ({len(check.missing)}): planned, not measured", title_justify="left",
+        t = FitTable(title=f"Missing ({len(check.missing)}): planned, not measured", title_justify="left",
                   show_edge=False)
         for col in ("id", "x", "y", "road", "node"):
             t.add_column(col, justify="right" if col in ("x", "y") else "left")
@@ -54,7 +54,7 @@ def as_built_summary(check: AsBuiltCheck, *, as_built: Layout | None = None, max
             t.add_row(f"… {len(check.missing) - max_rows} more (see --json)", "", "", "", "")
         parts.append(t)
     if check.unexpected:
-        t = Table(title=f"Unexpected ({len(check.unexpected)}): measured, not in the plan", title_justify="left",
+        t = FitTable(title=f"Unexpected ({len(check.unexpected)}): measured, not in the plan", title_justify="left",
                   show_edge=False)
         for col in ("id", "x", "y", "nearest planned", "distance m", "line"):
             t.add_column(col, justify="left" if col in ("id", "nearest planned") else "right")
