@@ -105,6 +105,30 @@ class FitTable:
             needs.append(max([*cells, *(cell_len(w) for w in words), 1]) + 2)
         return needs
 
+    def _naturals(self) -> list[int]:
+        """Width of each column (padding included) with its header and every cell on one line."""
+        out = []
+        for k, col in enumerate(self.columns):
+            cells = [_cell_width(r.cells[k], False) for r in self.rows if k < len(r.cells)]
+            out.append(max([*cells, cell_len(col.header), 1]) + 2)
+        return out
+
+    def widths(self, indices: Sequence[int], width: int) -> list[int]:
+        """Widths (padding included) of the columns ``indices`` in ``width``: each at its natural
+        width, the ones with the most to spare narrowed first, never below what they need."""
+        needs, naturals = self._needs(), self._naturals()
+        alloc = [max(naturals[k], needs[k]) for k in indices]
+        floor = [needs[k] for k in indices]
+        over = sum(alloc) + max(len(alloc) - 1, 0) - width
+        while over > 0:
+            spare = [a - f for a, f in zip(alloc, floor)]
+            j = max(range(len(alloc)), key=lambda i: spare[i])
+            if spare[j] <= 0:
+                break
+            alloc[j] -= 1
+            over -= 1
+        return alloc
+
     def groups(self, width: int) -> list[list[int]]:
         """Column indices of each stacked table within ``width`` (the key columns in each)."""
         needs = self._needs()
@@ -125,13 +149,11 @@ class FitTable:
             groups.append(keys + current)
         return groups
 
-    def _table(self, indices: Sequence[int], title: str | None) -> Table:
-        needs = self._needs()
+    def _table(self, indices: Sequence[int], title: str | None, width: int) -> Table:
         table = Table(title=title, title_justify=self.title_justify, show_edge=self.show_edge, **self.table_options)
-        for k in indices:
+        for k, w in zip(indices, self.widths(indices, width)):
             col = self.columns[k]
-            table.add_column(col.header, justify=col.justify, style=col.style, no_wrap=col.no_wrap,
-                             min_width=needs[k] - 2)
+            table.add_column(col.header, justify=col.justify, style=col.style, no_wrap=col.no_wrap, width=w - 2)
         for row in self.rows:
             table.add_row(*(row.cells[k] if k < len(row.cells) else "" for k in indices),
                           end_section=row.end_section, style=row.style)
@@ -141,7 +163,7 @@ class FitTable:
         groups = self.groups(options.max_width)
         for n, indices in enumerate(groups):
             title = self.title if n == 0 else (f"(continued, {n + 1} of {len(groups)})" if self.title else None)
-            yield self._table(indices, title)
+            yield self._table(indices, title, options.max_width)
 
 
 def layout_summary(topo: Topology, layout: Layout, *, max_rows: int = 40, elapsed_s: float | None = None) -> RenderableType:
