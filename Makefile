@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench clean venv
+.PHONY: demo test bench figures clean venv
 
 venv: $(STAMP)
 
@@ -34,6 +34,11 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run_all.py
+
+# every figure the README quotes, regenerated into docs/figures.md (one section per benchmark;
+# FIGURES=bench_sim,bench_optimize reruns only those and keeps the rest)
+figures: $(STAMP)
+	$(BIN)/python benchmarks/figures.py -o docs/figures.md $(if $(FIGURES),--only $(FIGURES))
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .hypothesis

@@ -64,11 +64,11 @@ class _Lines:
     is never silent for longer; :meth:`close` stops it. Lines are written whole, under a lock.
     """
 
-    def __init__(self, label: str, *, every_s: float = LINE_EVERY_S, first_s: float = FIRST_AFTER_S,
+    def __init__(self, label: str, *, every_s: float | None = None, first_s: float | None = None,
                  t0: float | None = None, ticker: bool = False) -> None:
         self.label = label
-        self.every_s = every_s
-        self.first_s = first_s
+        self.every_s = LINE_EVERY_S if every_s is None else every_s
+        self.first_s = FIRST_AFTER_S if first_s is None else first_s
         self.t0 = time.perf_counter() if t0 is None else t0
         self.last: float | None = None
         self.state: tuple[float, str] = (0.0, "")
@@ -80,7 +80,7 @@ class _Lines:
             self.thread.start()
 
     def _tick(self) -> None:
-        while not self.stop.wait(min(self.every_s, 1.0)):
+        while not self.stop.wait(min(max(self.every_s, 0.05), 1.0)):
             self(*self.state)
 
     def __call__(self, fraction: float, detail: str = "") -> None:
@@ -142,11 +142,11 @@ def progress_bar(total: int, description: str) -> Iterator[Callable[..., None]]:
 class StageProgress:
     """``progress(stage, fraction)`` callback for library code; shows after ``delay_s``."""
 
-    def __init__(self, label: str, *, enabled: bool = True, delay_s: float = FIRST_AFTER_S,
+    def __init__(self, label: str, *, enabled: bool = True, delay_s: float | None = None,
                  ticker: bool = True) -> None:
         self.label = label
         self.enabled = enabled and not is_quiet()
-        self.delay_s = delay_s
+        self.delay_s = FIRST_AFTER_S if delay_s is None else delay_s
         self.t0 = time.perf_counter()
         self.bar: Any = None
         self.task: Any = None

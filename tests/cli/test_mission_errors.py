@@ -68,7 +68,10 @@ def test_schema_and_node_problems_are_reported_together(tmp_path):
 
 def test_slow_speed_above_speed_and_time_step_longer_than_a_scan(tmp_path):
     msgs = messages(case(tmp_path, {6: "  speed_mps: 0.2"}, ["sim: {dt_s: 0.15}"]))
-    assert msgs == ["6: vehicle: slow_speed_mps (0.3) must not exceed speed_mps (0.2)"]  # the mapping starts there
+    # both at once: the schema's problem (the mapping starts there) and the semantic one beside it
+    assert msgs == ["6: vehicle: slow_speed_mps (0.3) must not exceed speed_mps (0.2)",
+                    "9: sim.dt_s: time step 0.15 s is longer than the lidar's scan period (0.1 s at 10 Hz) | "
+                    "use a time step of at most one scan period"]
     msgs = messages(case(tmp_path, extra=["sim: {dt_s: 0.15}"]))
     assert msgs == ["9: sim.dt_s: time step 0.15 s is longer than the lidar's scan period (0.1 s at 10 Hz) | "
                     "use a time step of at most one scan period"]
