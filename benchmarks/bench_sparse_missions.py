@@ -18,6 +18,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from collections.abc import Callable
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -52,7 +53,7 @@ def main() -> None:
         print(f"optimized paper-1m: {res.get('reflectors')} reflectors (paper rule {res.get('paper_rule')})")
         print("pick-run, seed 7                 dense (paper rule)   sparse (optimized)")
         runs = [cli("run", mission, "--seed", "7", "--json"), cli("run", sparse, "--seed", "7", "--json")]
-        rows = [
+        rows: list[tuple[str, Callable[[dict[str, Any]], str]]] = [
             ("every goal reached on the road", lambda r: "yes" if r["reached_goal"] and r["on_road"] else "no"),
             ("cross-track RMS", lambda r: mm(r["tracking"]["cross_track_rms_m"])),
             ("cross-track max", lambda r: mm(r["tracking"]["cross_track_max_m"])),

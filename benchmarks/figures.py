@@ -40,7 +40,7 @@ _SECTION = re.compile(r"^## (\S+)\n(.*?)(?=^## |\Z)", re.MULTILINE | re.DOTALL)
 
 def sections(text: str) -> dict[str, str]:
     """The sections of a figures file by name (their body after the heading)."""
-    return {m.group(1): m.group(2) for m in _SECTION.finditer(text)}
+    return {m.group(1): m.group(2).strip("\n") + "\n" for m in _SECTION.finditer(text)}
 
 
 def run_source(name: str) -> str:
@@ -58,7 +58,7 @@ def run_source(name: str) -> str:
     if proc.returncode != 0:
         body += "\n" + proc.stderr.rstrip("\n")[-4000:]
     return (f"`{shown}` · {when} · exit {proc.returncode} · {wall:.0f} s · load {load}\n\n"
-            f"```text\n{body}\n```\n\n")
+            f"```text\n{body}\n```\n")
 
 
 def main() -> int:
@@ -82,7 +82,7 @@ def main() -> int:
     parts = [HEADER]
     for name in SOURCES:
         body = old.get(name) or (f"not generated yet: `make figures`, or "
-                                 f"`python benchmarks/figures.py --only {name}`\n\n")
+                                 f"`python benchmarks/figures.py --only {name}`\n")
         parts.append(f"## {name}\n{body}")
     text = "\n".join(parts).rstrip("\n") + "\n"
     args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -105,7 +105,7 @@ class _Lines:
 def _bar(*columns: Any) -> Any:
     from rich.progress import Progress
 
-    return Progress(*columns, console=err.console, transient=True)
+    return Progress(*columns, console=err.console, transient=True)  # type: ignore[attr-defined]
 
 
 @contextmanager

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 
@@ -129,7 +130,8 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
     _report_sheets(sp, plan, written, json_out)
 
 
-def _warn_and_write(sp, plan, wanted, output_dir, imk):  # type: ignore[no-untyped-def]
+def _warn_and_write(sp: Any, plan: Any, wanted: Sequence[str], output_dir: Path,
+                    imk: tuple[Any, Any, Any]) -> list[tuple[str, Path, int]]:
     from reflectorcli.survey.formats import write_survey
 
     if len(sp) and len(sp.refs) < 2:
@@ -157,7 +159,7 @@ def _warn_and_write(sp, plan, wanted, output_dir, imk):  # type: ignore[no-untyp
         raise UsageError(f"cannot write the sheets into '{output_dir}': {exc.strerror or exc}") from None
 
 
-def _report_sheets(sp, plan, written, json_out):  # type: ignore[no-untyped-def]
+def _report_sheets(sp: Any, plan: Any, written: list[tuple[str, Path, int]], json_out: bool) -> None:
     if json_out:
         import hashlib  # here: loading OpenSSL is a noticeable part of every command's start-up
 

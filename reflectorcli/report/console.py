@@ -45,12 +45,13 @@ def _cell_width(cell: RenderableType, wrap: bool) -> int:
     ``wrap`` its longest word (prose wraps at spaces; a number has none). Other renderables: 1."""
     if isinstance(cell, str):
         try:
-            cell = Text.from_markup(cell)  # rich renders a str cell's markup: "[green]yes[/]" is 3 wide
+            plain = Text.from_markup(cell).plain  # rich renders a str cell's markup: "[green]yes[/]" is 3 wide
         except Exception:  # not valid markup: rich prints it as it is
-            cell = Text(cell)
-    if not isinstance(cell, Text):
+            plain = cell
+    elif isinstance(cell, Text):
+        plain = cell.plain
+    else:
         return 1
-    plain = cell.plain
     # only prose wraps (at its spaces): "114 / 114" or "CHG1 → P1" are kept whole
     parts = plain.split() if wrap and any(c.isalpha() for c in plain) and len(plain.split()) > 2 else plain.split("\n")
     return max((cell_len(p) for p in parts), default=0)
