@@ -91,8 +91,10 @@ def scan_cmd(
 
         with progress_bar(len(frames), f"scan: reflectors in {len(frames):,} frames") as advance:
             res = scan_log(frames, radius=radius, threshold=threshold, progress=lambda k, n: advance())
-        for w in res.warnings:
-            err.print(f"warning: {w}", markup=False)
+        from ..errors import group_lines
+
+        for w in group_lines([f"warning: {w}" for w in res.warnings]):
+            err.print(w, markup=False)
         fixes: list[dict[str, Any]] = []
         if loc is not None and pose0 is not None:
             from reflectorcli.localize.output import fix_json

@@ -17,6 +17,7 @@ from rich.console import Console, ConsoleOptions, Group, RenderableType
 from rich.table import Table
 from rich.text import Text
 
+from reflectorcli.errors import group_lines
 from reflectorcli.model.layout import Layout
 from reflectorcli.model.topology import Topology, fmt_num
 
@@ -225,6 +226,6 @@ def layout_summary(topo: Topology, layout: Layout, *, max_rows: int = 40, elapse
     if others:
         starts.add_row(f"+ {others:,}", "", "", "other calibration nodes (return_path)")
     parts.append(starts)
-    for w in layout.warnings:
-        parts.append(Text(f"warning: {w}", style="yellow"))
+    for w in group_lines([f"warning: {w}" for w in layout.warnings]):
+        parts.append(Text(w, style="yellow"))
     return Group(*parts)
