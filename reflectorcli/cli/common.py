@@ -50,16 +50,21 @@ class _LazyConsole:
     def __init__(self, **settings: Any) -> None:
         self._settings = settings
         self._console: Console | None = None
+        self._columns: str | None = None
 
     @property
     def console(self) -> Console:
-        if self._console is None:
+        columns = os.environ.get("REFLECTORCLI_WIDTH")
+        if self._console is None or columns != self._columns:  # a changed width takes effect
             from rich.console import Console
 
+            self._columns = columns
             settings = dict(self._settings)
             piped_width = settings.pop("width_when_piped", None)
-            # COLUMNS set by the user (or a test) wins: the tables must fit what was asked for
-            if piped_width is not None and not sys.stdout.isatty() and not os.environ.get("COLUMNS"):
+            if columns is not None and columns.isdigit() and int(columns) > 0:
+                # REFLECTORCLI_WIDTH: the width of what a person reads, on a terminal or not
+                settings["width"] = int(columns)
+            elif piped_width is not None and not sys.stdout.isatty():
                 settings["width"] = piped_width
             self._console = Console(**settings)
         return self._console

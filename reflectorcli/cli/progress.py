@@ -7,7 +7,7 @@ coverage check, the optimizer, the survey, the as-built map). Where it shows:
 - on a terminal, a rich bar (transient: it is gone when the work is done);
 - off a terminal (a CI log, a pipe, ``2> file``), one whole line every :data:`LINE_EVERY_S`
   seconds with the share done, so that a long job is never silent for minutes; the first line
-  comes only once the work has taken :data:`FIRST_AFTER_S`, so quick commands print nothing;
+  comes only once the work has taken that long, so quick commands print nothing;
 - with ``--quiet`` (:data:`Quiet`, on every command that reports progress), nowhere.
 
 ``--json`` output is unaffected: stdout holds the JSON object alone either way.
@@ -68,7 +68,7 @@ class _Lines:
                  t0: float | None = None, ticker: bool = False) -> None:
         self.label = label
         self.every_s = LINE_EVERY_S if every_s is None else every_s
-        self.first_s = FIRST_AFTER_S if first_s is None else first_s
+        self.first_s = self.every_s if first_s is None else first_s
         self.t0 = time.perf_counter() if t0 is None else t0
         self.last: float | None = None
         self.state: tuple[float, str] = (0.0, "")
@@ -152,7 +152,7 @@ class StageProgress:
         self.task: Any = None
         self.lines: _Lines | None = None
         if self.enabled and not _on_terminal():
-            self.lines = _Lines(label, first_s=delay_s, t0=self.t0, ticker=ticker)
+            self.lines = _Lines(label, first_s=max(self.delay_s, LINE_EVERY_S), t0=self.t0, ticker=ticker)
 
     def __call__(self, stage: str, fraction: float) -> None:
         if not self.enabled:

@@ -24,6 +24,7 @@ from helpers_cli import MAPS, MISSIONS, ROOT, run_cli
 from fuzz_mutations import mutations
 
 LOCATED = re.compile(r"^\S.*:\d+: \S.*: .+")
+PROGRESS_LINE = re.compile(r"^.+: \d+ %( \(.*\))? · \d+ s$")
 SCALE = float(os.environ.get("FUZZ_CASES", "500")) / 500
 SMALL_MAPS = [m for m in MAPS if "distribution" not in m.name]
 
@@ -38,7 +39,9 @@ def check_outcome(res, path: Path, ok_codes=(0, 1, 2), own_file=False) -> None:
     assert res.exit_code in ok_codes, (res.exit_code, res.stderr[-2000:])
     assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr[-2000:]
     if res.exit_code == 2:
-        first = res.stderr.splitlines()[0] if res.stderr else ""
+        # progress lines (off a terminal, on a slow machine) may come before the message
+        lines = [ln for ln in res.stderr.splitlines() if not PROGRESS_LINE.match(ln)]
+        first = lines[0] if lines else ""
         assert LOCATED.match(first), res.stderr[-2000:]
         prefixes = (str(path),) if own_file else (str(path), str(path.parent))
         assert first.startswith(prefixes), res.stderr[-2000:]

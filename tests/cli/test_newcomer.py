@@ -17,10 +17,11 @@ from reflectorcli.cli import progress as progress_mod
 
 @pytest.fixture
 def columns_80(monkeypatch):
-    """The commands' consoles made again at 80 columns (as in an 80-column terminal)."""
-    monkeypatch.setenv("COLUMNS", "80")
-    monkeypatch.setattr(common.out, "_console", None)
-    monkeypatch.setattr(common.err, "_console", None)
+    """An 80-column terminal: REFLECTORCLI_WIDTH sets the consoles' width (made again when it changes)."""
+    monkeypatch.setenv("REFLECTORCLI_WIDTH", "80")
+    yield
+    monkeypatch.undo()
+    assert common.out.width != 80 or common.out.is_terminal  # back to the default for the tests that follow
 
 
 @pytest.fixture

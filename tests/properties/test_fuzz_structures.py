@@ -17,6 +17,12 @@ from hypothesis import strategies as st
 from helpers_cli import run_cli  # noqa: E402
 
 LOCATED = re.compile(r"^\S.*:\d+: \S.*: .+")
+PROGRESS_LINE = re.compile(r"^.+: \d+ %( \(.*\))? · \d+ s$")
+
+
+def _first_message(stderr: str) -> str:
+    """The first line that is not a progress line (off a terminal, a slow machine prints some)."""
+    return next((ln for ln in stderr.splitlines() if not PROGRESS_LINE.match(ln)), "")
 
 scalars = st.one_of(
     st.none(), st.booleans(), st.integers(-10**20, 10**20),
@@ -92,7 +98,7 @@ def test_any_map_structure_gets_an_answer_not_a_crash(tmp_path_factory, doc):
         assert res.exit_code in codes, (args[0], res.exit_code, res.stderr)
         assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr
         if res.exit_code == 2:
-            assert LOCATED.match(res.stderr.splitlines()[0]), res.stderr
+            assert LOCATED.match(_first_message(res.stderr)), res.stderr
             break
 
 
@@ -120,4 +126,4 @@ def test_any_mission_structure_gets_an_answer_not_a_crash(tmp_path_factory, doc)
     assert res.exit_code in (0, 1, 2), (res.exit_code, res.stderr)
     assert "Traceback" not in res.stderr and "internal error" not in res.stderr, res.stderr
     if res.exit_code == 2:
-        assert LOCATED.match(res.stderr.splitlines()[0]), res.stderr
+        assert LOCATED.match(_first_message(res.stderr)), res.stderr
