@@ -50,15 +50,22 @@ class _LazyConsole:
     def __init__(self, **settings: Any) -> None:
         self._settings = settings
         self._console: Console | None = None
+        self._columns: str | None = None
 
     @property
     def console(self) -> Console:
-        if self._console is None:
+        columns = os.environ.get("REFLECTORCLI_WIDTH")
+        if self._console is None or columns != self._columns:  # a changed width takes effect
             from rich.console import Console
 
+            self._columns = columns
             settings = dict(self._settings)
-            if settings.pop("width_when_piped", None) is not None and not sys.stdout.isatty():
-                settings["width"] = 120
+            piped_width = settings.pop("width_when_piped", None)
+            if columns is not None and columns.isdigit() and int(columns) > 0:
+                # REFLECTORCLI_WIDTH: the width of what a person reads, on a terminal or not
+                settings["width"] = int(columns)
+            elif piped_width is not None and not sys.stdout.isatty():
+                settings["width"] = piped_width
             self._console = Console(**settings)
         return self._console
 
@@ -224,5 +231,6 @@ def note_first_compile() -> None:
     from reflectorcli.sim.lidar_kernel import kernels_cached
 
     if not kernels_cached():
-        err.print("compiling the simulator's kernels (the first run on this machine; cached afterwards, "
-                  "10–20 s) ...", markup=False)
+        # one whole line, written before any progress display starts: never wrapped at the console's
+        # width nor cut by a bar's redraw
+        _print_error("compiling the simulator's kernels (the first run on this machine; cached afterwards, 10–20 s) ...")

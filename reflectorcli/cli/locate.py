@@ -11,6 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 
+from ..errors import UsageError
 from .common import EXIT_FAIL, EXIT_OK, app, err, handled, out
 
 __all__ = ["locate_cmd"]
@@ -58,6 +59,12 @@ def locate_cmd(
         from reflectorcli.localize.output import locate_json, locate_scan_set
         from reflectorcli.planning.placement import load_reflector_source
 
+        from reflectorcli.io.kinds import refuse_other_kind, sniff
+
+        if sniff(layout_file) == "scans" and sniff(scans_file) in ("layout", "map"):
+            raise UsageError(f"the two files are swapped: '{layout_file}' is the scans file and '{scans_file}' "
+                             "the layout", hint=f"reflectorcli locate {scans_file} {layout_file}")
+        refuse_other_kind(layout_file, ("layout", "map"), takes="locate takes LAYOUT SCANS.json")
         t0 = time.perf_counter()
         lay, lidar, warning = load_reflector_source(layout_file)
         if warning and range_noise_m is None and bearing_noise_deg is None:
@@ -80,7 +87,7 @@ def locate_cmd(
             sys.stdout.write(locate_json(batches, loc.ids_of))  # emit_json's bytes, encoded by msgspec
             sys.stdout.flush()
             raise typer.Exit(code)
-        from rich.table import Table
+        from reflectorcli.report.console import FitTable
 
         from reflectorcli.localize.localizer import REASONS
 
@@ -89,7 +96,7 @@ def locate_cmd(
         code_all = np.concatenate([fb.code for fb in batches]) if batches else np.zeros(0, np.int64)
         std_all = np.concatenate([fb.std_m for fb in batches]) if batches else np.zeros(0)
         shown = [fb.fix(i) for fb in batches for i in range(min(len(fb), max_rows))][:max_rows]
-        tab = Table(title=f"{S:,} scans · {n_ok:,} fixed · {S - n_ok:,} refused · "
+        tab = FitTable(title=f"{S:,} scans · {n_ok:,} fixed · {S - n_ok:,} refused · "
                           f"{len(lay):,} reflectors · {(t2 - t1) * 1e3:.1f} ms to fix (load {(t1 - t0) * 1e3:.0f} ms)",
                     title_justify="left", show_edge=False)
         for col in ("scan", "ok", "x m", "y m", "heading °", "std mm", "used", "rejected", "reason"):

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated, Any, Optional
 
 import typer
 
@@ -20,6 +21,7 @@ from .common import (
     out,
     refuse_clobber,
 )
+from .progress import Quiet
 
 
 
@@ -53,6 +55,7 @@ def survey_cmd(
         "--imk-subtype", metavar="N",
         help="Landmark subtype code on every imk line (default: each reflector's own, 2 cylinder, 1 flat).")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of tables.")] = False,
+    quiet: Quiet = False,
 ) -> None:
     """Survey sheets for the people who mount the reflectors, and the as-built check afterwards.
 
@@ -103,7 +106,6 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
         SURVEY_FORMATS,
         parse_formats,
         survey_file_name,
-        write_survey,
     )
     from reflectorcli.survey.plan import survey_plan
 
@@ -119,13 +121,32 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
     for fmt in wanted:
         check_writable(output_dir / survey_file_name(plan.map_name, fmt), f"{fmt} sheet")
     refuse_clobber([(f"{fmt} sheet", output_dir / survey_file_name(plan.map_name, fmt)) for fmt in wanted], inputs)
-    sp = survey_plan(topo, plan, zone_size=(float(zone_m[0]), float(zone_m[1])))
+    from .progress import StageProgress
+
+    with StageProgress("survey") as stage:
+        stage("the walk, the zones and the ties", 0.0)
+        sp = survey_plan(topo, plan, zone_size=(float(zone_m[0]), float(zone_m[1])))
+        stage(f"writing {', '.join(wanted)}", 0.5)
+        written = _warn_and_write(sp, plan, wanted, output_dir, imk)
+    _report_sheets(sp, plan, written, json_out)
+
+
+def _warn_and_write(sp: Any, plan: Any, wanted: Sequence[str], output_dir: Path,
+                    imk: tuple[Any, Any, Any]) -> list[tuple[str, Path, int]]:
+    from reflectorcli.survey.formats import write_survey
+
     if len(sp) and len(sp.refs) < 2:
         err.print(f"[yellow]warning:[/yellow] the map has {len(sp.refs)} reference point(s) (map `references` and "
                   "named nodes): ties fall back to reflectors already mounted (the first reflector has none); "
                   "add surveyed marks under `references:` in the map")
     if len(sp) and sp.untied:
-        err.print(f"[yellow]warning:[/yellow] {sp.untied:,} of {len(sp):,} reflectors have no tie: no reference "
+        import numpy as np
+        from rich.markup import escape
+
+        rows = np.flatnonzero(np.isnan(sp.tie_dist[:, 0]))
+        named = ", ".join(f"{plan.ids[int(sp.order[r])]} (seq {int(r) + 1})" for r in rows[:3])
+        named += f" and {len(rows) - 3:,} more" if len(rows) > 3 else ""
+        err.print(f"[yellow]warning:[/yellow] {sp.untied:,} of {len(sp):,} reflectors have no tie ({escape(named)}): no reference "
                   f"point, named node or already-mounted reflector within {sp.max_tie:g} m (survey.max_tie_m) on "
                   "a clear line; add surveyed marks (columns, wall marks) under `references:` in the map")
     if len(sp) and sp.reflector_ties:
@@ -134,9 +155,12 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
                   "with its seq. "
                   "Marks under `references:` near them shorten the chain")
     try:
-        written = write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
+        return write_survey(sp, wanted, output_dir, imk_layer=imk[0], imk_type=imk[1], imk_subtype=imk[2])
     except OSError as exc:
         raise UsageError(f"cannot write the sheets into '{output_dir}': {exc.strerror or exc}") from None
+
+
+def _report_sheets(sp: Any, plan: Any, written: list[tuple[str, Path, int]], json_out: bool) -> None:
     if json_out:
         import hashlib  # here: loading OpenSSL is a noticeable part of every command's start-up
 
@@ -150,11 +174,11 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
                        "sha256": hashlib.sha256(path.read_bytes()).hexdigest()} for fmt, path, size in written],
         })
         return
-    from rich.table import Table
+    from reflectorcli.report.console import FitTable
 
     out.print(f"[bold]Survey[/bold] [bold cyan]{plan.map_name}[/bold cyan]  {len(sp):,} reflectors in walking order · "
               f"{len(sp.zones)} zones · walk {sp.walk_length_m:,.0f} m · {len(sp.refs)} reference points")
-    table = Table(show_edge=False)
+    table = FitTable(show_edge=False)
     table.add_column("format")
     table.add_column("file")
     table.add_column("bytes", justify="right")
