@@ -19,7 +19,7 @@ __all__ = ["app", "main", "COMMANDS"]
 #: The commands, in the order `--help` lists them (the order of the work: drawing, layout, proof,
 #: simulation, real data, installation, studies). Module ``cli/<name>.py`` registers the command
 #: ``<name>`` with ``-`` for ``_``.
-COMMANDS = ("import_dxf", "layout", "check", "optimize", "run", "locate", "map_reflectors", "scan", "survey", "tune", "batch", "doctor")
+COMMANDS = ("import_dxf", "import_graph", "layout", "check", "optimize", "run", "locate", "map_reflectors", "scan", "survey", "tune", "batch", "export", "doctor")
 
 
 def _register(names: tuple[str, ...] | list[str]) -> typer.Typer:

@@ -114,6 +114,23 @@ class Layout:
         c = Counter(d.reason for d in self.dropped)
         return {r: c.get(r, 0) for r in DROP_REASONS}
 
+    @cached_property
+    def map_version(self) -> str:
+        """A version of this layout derived from its content: the first 12 hex digits of the
+        SHA-256 of the map name, reflector size and every reflector's id and position (mm).
+
+        The fleet exports (``export``), the layout file and the imk sheet carry it beside the map
+        name as the map id's version (VDA 5050 names a robot's map by id and version), so a
+        changed layout is a new version and the same layout the same one.
+        """
+        import hashlib
+
+        h = hashlib.sha256()
+        h.update(f"{self.map_name}\n{fmt_num(self.diameter)} {fmt_num(self.height)}\n".encode())
+        mm = np.rint(np.asarray(self.xy, dtype=float).reshape(-1, 2) * 1000.0).astype(np.int64).tolist()
+        h.update("".join(f"{rid} {x} {y}\n" for rid, (x, y) in zip(self.ids, mm)).encode())
+        return h.hexdigest()[:12]
+
     def roles_of(self, node: str) -> tuple[str, ...]:
         return dict(self.start_roles).get(node, ())
 
@@ -157,6 +174,7 @@ def layout_to_yaml(layout: Layout, *, map_ref: str | None = None,
         f"kind: {LAYOUT_KIND}",
         f"version: {LAYOUT_VERSION}",
         f"map_name: {dump_flow_yaml(layout.map_name)}",
+        f"map_version: {dump_flow_yaml(layout.map_version)}",
     ]
     if map_ref is not None:
         lines.append(f"map: {dump_flow_yaml(map_ref)}")
@@ -231,6 +249,7 @@ class _LayoutDoc(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     diameter_m: Annotated[float, msgspec.Meta(gt=0)]
     reflectors: list[_Reflector]
     map: Optional[str] = None
+    map_version: Optional[str] = None
     height_m: Annotated[float, msgspec.Meta(ge=0)] = 0.2
     calibration_nodes: list[str] = []
     start_nodes: list[_StartNode] = []

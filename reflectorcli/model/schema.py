@@ -434,6 +434,9 @@ class LayoutFile(Strict_):
     version: Literal[1]
     map_name: Annotated[str, Strict()]
     map: Annotated[str, Strict()] | None = None
+    #: the layout's content version (``Layout.map_version``), written for the fleet's map id;
+    #: informative only: it is recomputed from the reflectors on load
+    map_version: Annotated[str, Strict()] | None = None
     diameter_m: PosNum
     height_m: NonNegNum = 0.2
     calibration_nodes: list[Annotated[str, Strict()]] = []
