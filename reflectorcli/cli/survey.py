@@ -118,6 +118,16 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
     for fmt in wanted:
         check_writable(output_dir / survey_file_name(plan.map_name, fmt), f"{fmt} sheet")
     refuse_clobber([(f"{fmt} sheet", output_dir / survey_file_name(plan.map_name, fmt)) for fmt in wanted], inputs)
+    if "imk" in wanted:
+        from reflectorcli.survey.imk import imk_refusal
+
+        refusal = imk_refusal(len(plan))
+        if refusal is not None:  # a sheet the sensor's driver would refuse is a failed check, not bad input
+            import sys
+
+            sys.stderr.write(f"error: {refusal}\n    hint: add reflectors to the map (or check its roads and "
+                             "obstacles) before writing an imk sheet\n")
+            raise typer.Exit(EXIT_FAIL)
     sp = survey_plan(topo, plan, zone_size=(float(zone_m[0]), float(zone_m[1])))
     if len(sp) and len(sp.refs) < 2:
         err.print(f"[yellow]warning:[/yellow] the map has {len(sp.refs)} reference point(s) (map `references` and "

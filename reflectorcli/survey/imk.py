@@ -67,6 +67,8 @@ __all__ = [
     "IMK_SUBTYPE_DEFAULT",
     "imk_codes",
     "IMK_MAX_GLOB_ID",
+    "IMK_MIN_LANDMARKS",
+    "imk_refusal",
     "survey_imk",
     "ImkLandmark",
     "read_imk",
@@ -84,6 +86,16 @@ IMK_TYPE_CYLINDER = IMK_TYPE_REFLECTOR
 IMK_SUBTYPE_DEFAULT = IMK_SUBTYPE_CYLINDER
 #: globID is a 16-bit field in the sensor.
 IMK_MAX_GLOB_ID = 65_535
+#: SICK's driver refuses a landmark layout with fewer landmarks (``readNAVIMKfile``: at least 3).
+IMK_MIN_LANDMARKS = 3
+
+
+def imk_refusal(n: int) -> str | None:
+    """Why a layout of ``n`` reflectors cannot be an imk sheet, or None when it can."""
+    if n < IMK_MIN_LANDMARKS:
+        return (f"the layout has {n} reflector{'s' if n != 1 else ''}; SICK's NAV350 driver refuses a reflector "
+                f"layout of fewer than {IMK_MIN_LANDMARKS} (a pose needs three landmarks)")
+    return None
 
 
 
@@ -124,6 +136,9 @@ def survey_imk(plan: SurveyPlan, *, layer: int = 0, landmark_type: int | None = 
     the sensor's 16-bit landmark ids allow, or a field is out of its range.
     """
     n = len(plan)
+    refusal = imk_refusal(n)
+    if refusal is not None:
+        raise UsageError(refusal, hint="add reflectors to the map (or check its roads) before writing an imk sheet")
     if n > IMK_MAX_GLOB_ID:
         raise UsageError(f"the layout has {n:,} reflectors; a SICK reflector layout holds at most "
                          f"{IMK_MAX_GLOB_ID:,}", hint="survey the site in parts (one map per area)")
@@ -150,6 +165,8 @@ def survey_imk(plan: SurveyPlan, *, layer: int = 0, landmark_type: int | None = 
     lines = [
         f"# reflector layout (landmark layout) for SICK NAV350 laser positioning: map {plan.layout.map_name}",
         "# written by reflectorcli survey; globID = seq of the installer's sheet (walking order)",
+        f"# map id {plan.layout.map_name} version {plan.layout.map_version} (the same as the layout file's and the "
+        "fleet export's)",
         f"# units: mm; {codes}; layer {layer}",
         f"# reflectors: {n}",
         "# globID x_mm y_mm type subtype size_mm layer",
