@@ -41,6 +41,10 @@ def run_cmd(
                                             help="ros2: DIR is the bag directory; ros1: a .bag file.")] = "ros2",
     bag_storage: Annotated[str, typer.Option("--bag-storage", metavar="sqlite3|mcap",
                                              help="Storage of a ROS 2 bag.")] = "sqlite3",
+    bag_ros_distro: Annotated[str, typer.Option(
+        "--bag-ros-distro", metavar="humble|iron|jazzy|kilted|rolling",
+        help="ROS 2 distribution that reads the bag: humble, iron, jazzy write rosbag2 metadata version 8 "
+             "(QoS as a YAML string), kilted and rolling version 9.")] = "humble",
 ) -> None:
     """Dry-run a mission the way the paper's AGV drives it: calibration on the start node, dead
     reckoning with lidar fixes, mismatch handling, and the limit or PID road-centring correction.
@@ -61,16 +65,18 @@ def run_cmd(
         note_first_compile()
         if bag is not None:  # the run as a ROS bag (sim.recording, io.bagwriter)
             from ..errors import UsageError
-            from ..io.bagwriter import FORMATS, STORAGES, bag_target
+            from ..io.bagwriter import FORMATS, ROS_DISTROS, STORAGES, bag_target
             from ..sim.recording import record_run
             from .progress import StageProgress
 
             if bag_format not in FORMATS or bag_storage not in STORAGES:
                 raise UsageError(f"unknown --bag-format '{bag_format}' or --bag-storage '{bag_storage}'",
                                  hint="--bag-format ros2|ros1, --bag-storage sqlite3|mcap")
+            if bag_ros_distro not in ROS_DISTROS:
+                raise UsageError(f"unknown --bag-ros-distro '{bag_ros_distro}'", hint=f"use one of {', '.join(ROS_DISTROS)}")
             refuse_clobber([("bag", bag_target(bag, bag_format))], list(mission.input_files))
             stage = StageProgress("bag")
-            result, bag_path = record_run(mission, bag, fmt=bag_format, storage=bag_storage, seed=seed, scheme=None if scheme is None else scheme.value,
+            result, bag_path = record_run(mission, bag, fmt=bag_format, storage=bag_storage, ros_distro=bag_ros_distro, seed=seed, scheme=None if scheme is None else scheme.value,
                                           record_trace=trace is not None or plot is not None,
                                           progress=lambda k, n: stage("writing", k / max(n, 1)))
             stage.close()

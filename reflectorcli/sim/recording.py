@@ -155,7 +155,8 @@ def bag_streams(mission: Any, world: World, rec: Recorder, *, seed: int) -> BagS
 
 
 def record_run(mission: Any, bag: Any, *, fmt: str = "ros2", storage: str = "sqlite3", seed: int | None = None,
-               scheme: str | None = None, record_trace: bool = False, progress: Any = None) -> tuple[Any, Any]:
+               scheme: str | None = None, record_trace: bool = False, progress: Any = None,
+               ros_distro: str = "humble") -> tuple[Any, Any]:
     """Run ``mission`` and write it as a bag at ``bag``: ``(RunResult, the bag's path)``. The run
     is the same as without a bag (the recorder only reads)."""
     from ..io.bagwriter import write_bag
@@ -166,4 +167,5 @@ def record_run(mission: Any, bag: Any, *, fmt: str = "ros2", storage: str = "sql
     run_seed = mission.seed if seed is None else int(seed)
     result = simulate(mission, seed=run_seed, scheme=scheme, record_trace=record_trace, tap=rec)
     streams = bag_streams(mission, mission_world(mission, run_seed), rec, seed=run_seed)
-    return result, write_bag(bag, streams, fmt=fmt, storage=storage, progress=progress)  # type: ignore[arg-type]
+    return result, write_bag(bag, streams, fmt=fmt, storage=storage, progress=progress,  # type: ignore[arg-type]
+                             ros_distro=ros_distro)
