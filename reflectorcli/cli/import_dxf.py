@@ -85,33 +85,51 @@ def import_dxf_cmd(
         except OSError as exc:
             raise UsageError(f"cannot write map file '{output}': {exc.strerror or exc}") from None
         elapsed = time.perf_counter() - t0
-        conflicts = road_conflicts(topo)
+        conflicts = road_conflicts(topo, imp)
+        contained = [c for c in conflicts if c.contains]
         if json_out:
             from ..dxfimport import import_json
 
             obj = import_json(imp, output)
             obj["map"] = {"obstacles": len(topo.obstacles), "roads": len(topo.roads), "nodes": len(topo.nodes),
                           "references": len(topo.references)}
-            obj["road_conflicts"] = [{"obstacle": o, "road": r, "overlap_m2": a} for o, r, a in conflicts]
+            obj["road_conflicts"] = [c.to_json_dict() for c in conflicts]
             obj["wall_time_s"] = round(elapsed, 3)
             emit_json(obj)
         else:
-            for note in imp.notes:
-                err.print(_esc(note.located(imp.file)), soft_wrap=True)
-            for lo in imp.left_out:
-                err.print(_esc(lo.located(imp.file, "; left out")), soft_wrap=True)
-            for ob, road, area in conflicts[:20]:
-                err.print(_esc(f"{output}: obstacle {ob} reaches into the corridor of road {road} ({area:g} m²): "
-                               "the layout drops the reflectors there; check the layer, --origin and --units"),
+            from ..dxfimport import CONTAINED_HINT, grouped_messages
+
+            for line in grouped_messages(imp):
+                err.print(_esc(line), soft_wrap=True)
+            partial = [c for c in conflicts if not c.contains]
+            for c in partial[:20]:
+                err.print(_esc(f"{output}: obstacle {c.obstacle}{_on(c.layer)} reaches into the corridor of road "
+                               f"{c.road} ({c.overlap_m2:g} m²): the layout drops the reflectors there; check the "
+                               "layer, --origin and --units"), soft_wrap=True)
+            if len(partial) > 20:
+                err.print(f"{output}: … and {len(partial) - 20} more obstacles in road corridors", soft_wrap=True)
+            for c in contained[:20]:
+                err.print(_esc(f"error: {output}: obstacle {c.obstacle}{_on(c.layer)} contains the corridor of road "
+                               f"{c.road}: no reflector can stand along it\n    hint: {CONTAINED_HINT}"),
                           soft_wrap=True)
-            if len(conflicts) > 20:
-                err.print(f"{output}: … and {len(conflicts) - 20} more obstacles in road corridors", soft_wrap=True)
+            if len(contained) > 20:
+                err.print(f"{output}: … and {len(contained) - 20} more roads inside obstacles", soft_wrap=True)
             out.print(_summary(imp, topo, output, elapsed))
-        if imp.left_out:
+        if imp.left_out or contained:
             if not json_out:
-                err.print(f"{len(imp.left_out)} entities left out (listed above); the map was written without them",
-                          soft_wrap=True)
+                if imp.left_out:
+                    err.print(f"{len(imp.left_out)} entities left out (listed above); the map was written without them",
+                              soft_wrap=True)
+                if contained:
+                    roads = sorted({c.road for c in contained})
+                    err.print(f"{len(roads)} road(s) lie inside obstacles ({', '.join(roads[:5])}"
+                              f"{', …' if len(roads) > 5 else ''}); the map was written, fix the drawing or the "
+                              "layers and import again", soft_wrap=True)
             raise typer.Exit(EXIT_FAIL)
+
+
+def _on(layer: str | None) -> str:
+    return f" (layer {layer})" if layer else ""
 
 
 def _esc(text: str) -> str:
@@ -131,13 +149,15 @@ def _summary(imp: Any, topo: Any, output: Path, elapsed: float) -> Any:
         f"{len(topo.roads):,} roads · {len(topo.references):,} references · {len(imp.left_out):,} left out · "
         f"{elapsed:.2f} s")
     table = Table(show_edge=False)
+    notes = any(lu.annotations for lu in imp.layers if lu.role != "ignored")
     for col, just in (("layer", "left"), ("role", "left"), ("kind", "left"), ("entities", "right"),
-                      ("imported", "right"), ("left out", "right")):
+                      ("imported", "right"), ("left out", "right"), *((("annotations", "right"),) if notes else ())):
         table.add_column(col, justify=just)  # type: ignore[arg-type]
     for lu in imp.layers:
         if lu.role == "ignored" and not lu.entities:
             continue
         table.add_row(_esc(lu.name), lu.role, lu.kind or "", f"{lu.entities:,}",
-                      f"{lu.imported:,}" if lu.role != "ignored" else "", f"{lu.left_out:,}" if lu.left_out else "")
+                      f"{lu.imported:,}" if lu.role != "ignored" else "", f"{lu.left_out:,}" if lu.left_out else "",
+                      *((f"{lu.annotations:,}" if lu.annotations and lu.role != "ignored" else "",) if notes else ()))
     tail = Text(f"wrote map {output}  (next: reflectorcli layout {output}; reflectorcli check {output})")
     return Group(head, table, tail)

@@ -25,7 +25,9 @@ Example
 from __future__ import annotations
 
 import os
+import re
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +49,9 @@ __all__ = [
     "write_map",
     "import_json",
     "road_conflicts",
+    "RoadConflict",
+    "grouped_messages",
+    "CONTAINED_HINT",
     "DxfImport",
     "DxfInputError",
     "LayerUse",
@@ -87,34 +92,100 @@ def write_map(imp: DxfImport, path: str | os.PathLike[str]) -> Any:
     return topo
 
 
-def road_conflicts(topo: Any) -> list[tuple[str, str, float]]:
-    """(obstacle id, road id, overlap m²) for every obstacle that reaches into a road's corridor.
+#: what to do about an obstacle that swallows a road (a building outline on an obstacle layer)
+CONTAINED_HINT = ("a building outline belongs on a wall layer as lines (or a wide polyline), not as a closed "
+                  "outline on an obstacle layer; or leave that layer out with --obstacles naming only the rack, "
+                  "wall and column layers")
 
-    The drawing may be right (a rack over a road is a road that cannot be driven), but more often a
-    layer, --origin or --units is wrong; either way the layout drops the reflectors there.
+
+@dataclass(frozen=True)
+class RoadConflict:
+    """An obstacle reaching into a road's corridor (``contains``: over a whole corridor piece)."""
+
+    obstacle: str
+    road: str
+    overlap_m2: float
+    contains: bool
+    #: the obstacle's drawing layer, when known
+    layer: str | None = None
+
+    def to_json_dict(self) -> dict[str, Any]:
+        return {"obstacle": self.obstacle, "road": self.road, "overlap_m2": self.overlap_m2,
+                "contains": self.contains, "layer": self.layer}
+
+
+def road_conflicts(topo: Any, imp: DxfImport | None = None) -> list[RoadConflict]:
+    """Every obstacle that reaches into a road's corridor, with the overlap (m²) and whether it
+    contains a whole corridor piece (a closed building outline on an obstacle layer does).
+
+    Reaching in may be right (a rack over a road is a road that cannot be driven), but more often a
+    layer, --origin or --units is wrong; either way the layout drops the reflectors there. An
+    obstacle containing a corridor is an error: nothing can be placed along that road.
     """
     import shapely
 
     segs = list(topo.segments)
     if not segs or not topo.obstacles:
         return []
+    layer_of: dict[str, str] = {}
+    if imp is not None:
+        for o in imp.obstacles:
+            if o.id:
+                layer_of[o.id] = o.layer
     tree = shapely.STRtree(list(topo.corridors))
-    out: list[tuple[str, str, float]] = []
+    out: list[RoadConflict] = []
     for ob in topo.obstacles:
-        hit: dict[str, float] = {}
+        hit: dict[str, list[float]] = {}
         for k in tree.query(ob.polygon, predicate="intersects"):
-            area = float(ob.polygon.intersection(topo.corridors[int(k)]).area)
+            corridor = topo.corridors[int(k)]
+            area = float(ob.polygon.intersection(corridor).area)
             if area > 1e-9:
                 road = segs[int(k)].road
-                hit[road] = hit.get(road, 0.0) + area
-        out += [(ob.id, road, round(a, 6)) for road, a in hit.items()]
+                acc = hit.setdefault(road, [0.0, 0.0])
+                acc[0] += area
+                acc[1] = max(acc[1], 1.0 if ob.polygon.covers(corridor) else 0.0)
+        base = ob.id if ob.id in layer_of else ob.id.rsplit(".", 1)[0]
+        out += [RoadConflict(ob.id, road, round(a, 6), bool(c), layer_of.get(base)) for road, (a, c) in hit.items()]
+    return out
+
+
+def _kind_of(message: str) -> str:
+    """A message with its particulars (numbers, quoted names) blanked: messages of one kind agree."""
+    return re.sub(r"'[^']*'|\([^)]*\)|-?\d+(?:\.\d+)?", "#", message)
+
+
+def grouped_messages(imp: DxfImport, *, first: int = 5, suffix: str = "; left out") -> list[str]:
+    """The located lines for ``imp``'s notes and left-out entities, messages of one kind about one
+    layer grouped: the first ``first`` of each group, then one line with how many more."""
+    groups: dict[tuple[str, str, str], list[str]] = {}
+    order: list[tuple[str, str, str]] = []
+    items: list[tuple[str, str, str]] = []
+    for n in imp.notes:
+        items.append(("note", n.source.layer if n.source else "", n.located(imp.file) + "\0" + n.message))
+    for lo in imp.left_out:
+        items.append(("left", lo.source.layer, lo.located(imp.file, suffix) + "\0" + lo.reason))
+    for what, layer, text in items:
+        line, message = text.split("\0", 1)
+        key = (what, layer.upper(), _kind_of(message))
+        if key not in groups:
+            groups[key] = []
+            order.append(key)
+        groups[key].append(line)
+    out: list[str] = []
+    for key in order:
+        lines = groups[key]
+        out += lines[:first]
+        if len(lines) > first:
+            what = "notes" if key[0] == "note" else "entities left out"
+            out.append(f"{imp.file}: … and {len(lines) - first:,} more {what} like these on layer "
+                       f"{key[1] or '(none)'} ({len(lines):,} in all; --json lists every one)")
     return out
 
 
 def import_json(imp: DxfImport, output: str | os.PathLike[str] | None) -> dict[str, Any]:
     """The ``import-dxf --json`` object."""
     per_layer = [{"layer": lu.name, "role": lu.role, "kind": lu.kind, "entities": lu.entities,
-                  "imported": lu.imported, "left_out": lu.left_out}
+                  "imported": lu.imported, "left_out": lu.left_out, "annotations": lu.annotations}
                  for lu in imp.layers if lu.role != "ignored" or lu.entities]
     kinds: dict[str, int] = {}
     for o in imp.obstacles:

@@ -96,6 +96,7 @@ def import_drawing(path: str | os.PathLike[str], opts: ImportOptions) -> DxfImpo
     left: list[LeftOut] = []
     entities = Counter[str]()
     ignored = Counter[str]()
+    annotations = Counter[str]()  # per layer (upper case)
     outlines: list[Outline] = []
     pieces: dict[str, list[tuple[Source, tuple[Pt, ...]]]] = {}
     road_raw: list[tuple[Source, tuple[Pt, ...], str | None]] = []
@@ -118,6 +119,7 @@ def import_drawing(path: str | os.PathLike[str], opts: ImportOptions) -> DxfImpo
             continue
         if t in ANNOTATIONS and not (role == "references" and t in ("TEXT", "MTEXT")):
             ignored[t] += 1
+            annotations[lay] += 1
             continue
         xd = xdata_strings(entity)
         if role == "obstacles":
@@ -163,6 +165,7 @@ def import_drawing(path: str | os.PathLike[str], opts: ImportOptions) -> DxfImpo
     for _at, _text, src in labels:
         if id(src) not in named_by:  # a text beside no mark: an annotation like any other
             ignored[src.dxftype] += 1
+            annotations[src.layer.upper()] += 1
 
     kinds_in_order = {layer.upper(): i for i, (layer, _k) in enumerate(roles.obstacles)}
     outlines.sort(key=lambda o: (kinds_in_order.get(o.layer.upper(), 0), _first(o.sources)))
@@ -181,7 +184,10 @@ def import_drawing(path: str | os.PathLike[str], opts: ImportOptions) -> DxfImpo
     for upper, name in sorted(names.items()):
         role = role_of.get(upper, "ignored")
         layers.append(LayerUse(name, role, kind_of.get(upper), entities[upper], used_sources[upper],
-                               lo_count[upper]))
+                               lo_count[upper], annotations[upper]))
+        if role == "obstacles" and annotations[upper]:
+            notes.append(Note(f"layer {name}: {annotations[upper]:,} annotation(s) (TEXT, MTEXT, dimensions) counted, "
+                              "not imported: texts are not outlines"))
     unroled = {u: c for u, c in entities.items() if u not in role_of and c}
     for upper, count in sorted(unroled.items()):
         ignored[f"layer {names.get(upper, upper)}"] += count

@@ -129,6 +129,8 @@ class LayerUse:
     entities: int
     imported: int = 0
     left_out: int = 0
+    #: texts, dimensions and other annotations on the layer: counted, neither imported nor left out
+    annotations: int = 0
 
 
 @dataclass(frozen=True)

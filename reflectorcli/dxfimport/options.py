@@ -2,7 +2,9 @@
 
 Layer names compare case-insensitively, as in CAD tools. Without ``--obstacles`` the layers
 whose names read as racks, walls, columns or obstacles are taken (``RACKS``, ``A-WALL``,
-``S-COLS``, ``OBSTACLES``, …), each with the kind its name suggests.
+``S-COLS``, ``OBSTACLES``, …), each with the kind its name suggests; German names too
+(``Wand``/``Wände``/``Waende``/``Mauer``, ``Regal``, ``Stütze``/``Stuetze``/``Säule``/``Pfeiler``,
+``Hindernis``), umlauts read as ``ae``/``oe``/``ue``.
 """
 
 from __future__ import annotations
@@ -30,7 +32,12 @@ DEFAULT_ROADS = "ROADS"
 DEFAULT_REFERENCES = "REFERENCES"
 #: word at the start of a layer-name token -> obstacle kind
 _KIND_WORDS = (("RACK", "shelf"), ("SHELF", "shelf"), ("SHELV", "shelf"), ("WALL", "wall"),
-               ("COLUMN", "column"), ("COLS", "column"), ("PILLAR", "column"), ("OBSTACLE", "other"))
+               ("COLUMN", "column"), ("COLS", "column"), ("PILLAR", "column"), ("OBSTACLE", "other"),
+               # German (DIN 1356 plans, Werkplanung): Wand/Wände, Mauer; Regal; Stütze, Säule, Pfeiler; Hindernis
+               ("WAND", "wall"), ("WAENDE", "wall"), ("MAUER", "wall"), ("REGAL", "shelf"),
+               ("STUETZ", "column"), ("SAEUL", "column"), ("PFEILER", "column"), ("HINDERNIS", "other"))
+#: umlauts and sharp s as CAD users type them without a German keyboard
+_FOLD = str.maketrans({"Ä": "AE", "Ö": "OE", "Ü": "UE", "ä": "AE", "ö": "OE", "ü": "UE", "ß": "SS", "ẞ": "SS"})
 
 
 @dataclass(frozen=True)
@@ -105,7 +112,12 @@ def parse_origin(text: str) -> Pt:
 
 
 def _tokens(layer: str) -> list[str]:
-    return [t for t in re.split(r"[^A-Z0-9]+", layer.upper()) if t]
+    """Upper-case words of a layer name, umlauts folded (``Säule`` -> ``SAEULE``).
+
+    >>> _tokens("A-Wände_Bestand"), _tokens("Stütze 30x30")
+    (['A', 'WAENDE', 'BESTAND'], ['STUETZE', '30X30'])
+    """
+    return [t for t in re.split(r"[^A-Z0-9]+", layer.translate(_FOLD).upper()) if t]
 
 
 def guess_kind(layer: str) -> str | None:
@@ -113,6 +125,8 @@ def guess_kind(layer: str) -> str | None:
 
     >>> guess_kind("RACKS"), guess_kind("A-WALL"), guess_kind("S-COLS"), guess_kind("TEXT")
     ('shelf', 'wall', 'column', None)
+    >>> guess_kind("Wand"), guess_kind("WAENDE"), guess_kind("Regale"), guess_kind("Säulen"), guess_kind("Stuetzen")
+    ('wall', 'wall', 'shelf', 'column', 'column')
     """
     for tok in _tokens(layer):
         for word, kind in _KIND_WORDS:

@@ -122,7 +122,7 @@ def _props(el: Any) -> dict[str, str]:
 
 def read_opentcs(text: str, *, file: str) -> ForeignGraph:
     """An openTCS plant model XML as a :class:`ForeignGraph`; located :class:`InputError` when it is not one."""
-    from lxml import etree
+    from lxml import etree  # type: ignore[import-untyped]
 
     parser = etree.XMLParser(resolve_entities=False, no_network=True, huge_tree=False, remove_comments=True)
     try:

@@ -276,7 +276,7 @@ def _write(path: Path, s: BagStreams, *, ros1: bool, storage: str, progress: Any
         from rosbags.rosbag1 import Writer as W1
 
         with W1(path) as w1:
-            conns = {tp: w1.add_connection(tp, mt, typestore=ts, **({"latching": 1} if tp == "/tf_static" else {}))
+            conns = {tp: w1.add_connection(tp, mt, typestore=ts, latching=1 if tp == "/tf_static" else None)
                      for tp, mt in types.items()}
             w1.write(conns["/tf_static"], _ns(t0), ser(static, TFM.__msgtype__))
             for k, (t, _o, tp, m) in enumerate(msgs):
@@ -288,7 +288,7 @@ def _write(path: Path, s: BagStreams, *, ros1: bool, storage: str, progress: Any
         from rosbags.rosbag2 import Writer as W2
 
         plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-        with W2(path, version=version, storage_plugin=plugin) as w2:
+        with W2(path, version=9 if version == 9 else 8, storage_plugin=plugin) as w2:
             conns = {tp: w2.add_connection(tp, mt, typestore=ts, offered_qos_profiles=[_qos(tp)])
                      for tp, mt in types.items()}
             w2.write(conns["/tf_static"], _ns(t0), ser(static, TFM.__msgtype__))

@@ -49,7 +49,7 @@ What is written here (assumed, consistent with the above)
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -106,7 +106,7 @@ def imk_codes(plan: SurveyPlan) -> tuple[NDArray[np.int64], NDArray[np.int64], N
     own (matched by id, so a layout file with the map's extras keeps them).
     """
     n = len(plan)
-    rp = getattr(plan.topo, "reflectors", None)
+    rp: Any = getattr(plan.topo, "reflectors", None)
     default_flat = rp is not None and getattr(rp, "type", "cylinder") == "flat"
     flat = np.full(n, default_flat, dtype=bool)
     default_size = float(rp.width) if default_flat and rp.width is not None else float(plan.layout.diameter)

@@ -308,7 +308,8 @@ def test_obstacle_over_a_road_is_named(tmp_path):
     res, out = _one(tmp_path, lambda d, m: m.add_lwpolyline([(2, -0.3), (4, -0.3), (4, 1), (2, 1)], close=True,
                                                              dxfattribs={"layer": "RACKS"}))
     assert res.exit_code == 0
-    assert res.json()["road_conflicts"] == [{"obstacle": "shelf-1", "road": "road-1", "overlap_m2": 1.6}]
+    assert res.json()["road_conflicts"] == [{"obstacle": "shelf-1", "road": "road-1", "overlap_m2": 1.6,
+                                             "contains": False, "layer": "RACKS"}]
 
 
 def test_every_entity_on_an_imported_layer_is_in_the_map_left_out_or_an_annotation(tmp_path):
