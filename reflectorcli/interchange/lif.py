@@ -91,9 +91,25 @@ def lif_text(g: SiteGraph) -> str:
     return json.dumps(lif_document(g), indent=2, ensure_ascii=False, allow_nan=False) + "\n"
 
 
-def _line_of(text: str, needle: str) -> int:
-    at = text.find(needle)
-    return 1 if at < 0 else text.count("\n", 0, at) + 1
+class _Lines:
+    """Line of the first ``"nodeId": "X"`` / ``"edgeId": "X"`` of each id, found in one pass."""
+
+    _KEY = re.compile(r'"(nodeId|edgeId)"\s*:\s*("(?:[^"\\]|\\.)*")')
+
+    def __init__(self, text: str) -> None:
+        self.first: dict[tuple[str, str], int] = {}
+        line, pos = 1, 0
+        for m in self._KEY.finditer(text):
+            line += text.count("\n", pos, m.start())
+            pos = m.start()
+            try:
+                value = json.loads(m.group(2))
+            except json.JSONDecodeError:
+                continue
+            self.first.setdefault((m.group(1), value), line)
+
+    def of(self, key: str, value: Any) -> int:
+        return self.first.get((key, value), 1) if isinstance(value, str) else 1
 
 
 def read_lif(text: str, *, file: str) -> ForeignGraph:
@@ -103,9 +119,10 @@ def read_lif(text: str, *, file: str) -> ForeignGraph:
     except json.JSONDecodeError as exc:
         raise InputError.single(file, f"not valid JSON: {exc.msg}", line=exc.lineno, path="<file>") from None
     issues: list[Issue] = []
+    lines = _Lines(text)
 
-    def bad(path: str, msg: str, needle: str | None = None, hint: str | None = None) -> None:
-        issues.append(Issue(file, _line_of(text, needle) if needle else 1, path, msg, hint))
+    def bad(path: str, msg: str, line: int = 1, hint: str | None = None) -> None:
+        issues.append(Issue(file, line, path, msg, hint))
 
     if not isinstance(doc, dict) or not isinstance(doc.get("layouts"), list) or not doc["layouts"]:
         raise InputError.single(file, "not a LIF file: no `layouts` list", line=1, path="layouts",
@@ -123,25 +140,23 @@ def read_lif(text: str, *, file: str) -> ForeignGraph:
         if not isinstance(n, dict) or not isinstance(n.get("nodeId"), str) or not isinstance(pos, dict) \
                 or not all(isinstance(pos.get(k), (int, float)) and not isinstance(pos.get(k), bool) for k in "xy"):
             bad(where, "a node needs a string nodeId and nodePosition {x, y} numbers",
-                f'"nodeId": {json.dumps(n.get("nodeId"))}' if isinstance(n, dict) else None)
+                lines.of("nodeId", n.get("nodeId")) if isinstance(n, dict) else 1)
             continue
         nid = n["nodeId"]
         for props in n.get("vehicleTypeNodeProperties") or []:
             for a in (props or {}).get("actions") or []:
                 if isinstance(a, dict) and a.get("actionType") == "startCharging":
                     chargers.add(nid)
-        nodes.append(ForeignNode(nid, float(pos["x"]), float(pos["y"]), (),
-                                 _line_of(text, f'"nodeId": {json.dumps(nid)}')))
+        nodes.append(ForeignNode(nid, float(pos["x"]), float(pos["y"]), (), lines.of("nodeId", nid)))
     edges: list[ForeignEdge] = []
     for i, e in enumerate(layout.get("edges") or []):
         where = f"layouts[0].edges[{i}]"
         if not isinstance(e, dict) or not all(isinstance(e.get(k), str) for k in ("edgeId", "startNodeId", "endNodeId")):
             bad(where, "an edge needs string edgeId, startNodeId and endNodeId",
-                f'"edgeId": {json.dumps(e.get("edgeId"))}' if isinstance(e, dict) else None)
+                lines.of("edgeId", e.get("edgeId")) if isinstance(e, dict) else 1)
             continue
         m = _EDGE_ID.match(e["edgeId"])
-        edges.append(ForeignEdge(e["edgeId"], e["startNodeId"], e["endNodeId"],
-                                 _line_of(text, f'"edgeId": {json.dumps(e["edgeId"])}'),
+        edges.append(ForeignEdge(e["edgeId"], e["startNodeId"], e["endNodeId"], lines.of("edgeId", e["edgeId"]),
                                  m.group("road") if m else None, int(m.group("k")) if m else None,
                                  (m.group("dir") == "+") if m else None, None,
                                  bool(e.get("trajectory")) or any(bool((p or {}).get("trajectory"))
