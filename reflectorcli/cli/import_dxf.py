@@ -121,9 +121,9 @@ def import_dxf_cmd(
                     err.print(f"{len(imp.left_out)} entities left out (listed above); the map was written without them",
                               soft_wrap=True)
                 if contained:
-                    roads = sorted({c.road for c in contained})
-                    err.print(f"{len(roads)} road(s) lie inside obstacles ({', '.join(roads[:5])}"
-                              f"{', …' if len(roads) > 5 else ''}); the map was written, fix the drawing or the "
+                    inside = sorted({c.road for c in contained})
+                    err.print(f"{len(inside)} road(s) lie inside obstacles ({', '.join(inside[:5])}"
+                              f"{', …' if len(inside) > 5 else ''}); the map was written, fix the drawing or the "
                               "layers and import again", soft_wrap=True)
             raise typer.Exit(EXIT_FAIL)
 
