@@ -180,15 +180,23 @@ def _chains(pieces: list[tuple[str, str, int | None]]) -> list[list[str]]:
     return out
 
 
+def _offset(v: float, s: float) -> float:
+    """``v`` modulo ``s`` in [0, s) (the lattice origin the first node gives).
+
+    >>> _offset(-1.5, 1.0), _offset(7.0, 2.0), _offset(8.0, 2.0), _offset(-0.25, 0.5)
+    (0.5, 1.0, 0.0, 0.25)
+    """
+    r = round(v - s * math.floor(v / s), 9)
+    return 0.0 if abs(r - s) < 1e-9 or r == 0 else r
+
+
 def import_graph(g: ForeignGraph, *, grid_m: float, road_width_m: float | None = None) -> GraphImport:
     """The map of ``g`` on a lattice of spacing ``grid_m`` (see the module notes)."""
     if not grid_m > 0 or not math.isfinite(grid_m):
         raise ValueError("grid_m must be a positive number")
     left: list[LeftOut] = []
     first = g.nodes[0] if g.nodes else None
-    ox = round(math.fmod(first.x, grid_m), 9) if first else 0.0
-    oy = round(math.fmod(first.y, grid_m), 9) if first else 0.0
-    lattice = Lattice(grid_m, (ox + 0.0, oy + 0.0))
+    lattice = Lattice(grid_m, (_offset(first.x, grid_m), _offset(first.y, grid_m)) if first else (0.0, 0.0))
     pos: dict[str, tuple[float, float]] = {}
     fnode: dict[str, ForeignNode] = {}
     for n in g.nodes:

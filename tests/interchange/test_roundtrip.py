@@ -53,3 +53,25 @@ def test_export_import_round_trip(path: Path, fmt: str, tmp_path: Path) -> None:
     assert _named(back) == _named(topo)
     assert back.lattice == topo.lattice
     assert {(n.id, n.x, n.y) for n in back.nodes} == {(n.id, n.x, n.y) for n in topo.nodes}
+
+
+def test_a_lattice_with_an_offset_origin_round_trips(tmp_path: Path) -> None:
+    src = tmp_path / "m.yaml"
+    src.write_text("name: offset-site\ngrid: {spacing_m: 1.0, origin: [0.5, 0.25]}\n"
+                   "nodes:\n  - {id: C, at: [-1.5, 0.25], tags: [charger]}\n"
+                   "roads:\n  - {id: r, points: [[-1.5, 0.25], [3.5, 0.25], [3.5, 4.25]]}\n")
+    topo = load_map(src)
+    res = import_graph(read_lif(lif_text(site_graph(topo, generate_layout(topo))), file="x"), grid_m=1.0)
+    assert res.origin == (0.5, 0.25) and res.left_out == ()
+    out = tmp_path / "back.yaml"
+    atomic_write(out, res.to_yaml("x"))
+    back = load_map(out)
+    assert _unit_edges(back) == _unit_edges(topo) and _named(back) == _named(topo)
+
+
+def test_an_edge_off_the_lattice_spacing_is_left_out_and_named(tmp_path: Path) -> None:
+    topo = load_map(MAPS[[p.stem for p in MAPS].index("paper-1m")])
+    foreign = read_lif(lif_text(site_graph(topo, generate_layout(topo))), file="x")
+    res = import_graph(foreign, grid_m=4.0)  # most nodes (multiples of 3) are off a 4 m lattice
+    assert res.left_out and all(o.kind == "node" for o in res.left_out if "lattice" in o.message)
+    assert {o.id for o in res.left_out if o.kind == "node"} >= {"P1", "n_0_3"}
