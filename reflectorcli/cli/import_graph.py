@@ -8,7 +8,7 @@ from typing import Annotated, Any, Optional
 
 import typer
 
-from ..errors import UsageError
+from ..errors import InputError, UsageError
 from .common import EXIT_FAIL, app, check_writable, emit_json, handled, out, refuse_clobber
 
 __all__ = ["import_graph_cmd"]
@@ -42,8 +42,8 @@ def import_graph_cmd(
         reflectorcli import-graph out/paper-1m.lif.json --grid-m 1 -o out/paper-1m-graph.yaml
     """
     with handled():
-        from reflectorcli.interchange.graph_import import detect_format, import_graph
-        from reflectorcli.io.files import atomic_write, read_text
+        from reflectorcli.interchange.graph_import import GraphTooLarge, detect_format, import_graph, write_imported
+        from reflectorcli.io.files import read_text
 
         if not grid_m > 0 or grid_m != grid_m or grid_m == float("inf"):
             raise UsageError(f"--grid-m must be a positive number of metres, got {grid_m}")
@@ -62,17 +62,22 @@ def import_graph_cmd(
 
             foreign = read_opentcs(text, file=str(graph_file))
         else:
-            raise UsageError(f"'{graph_file}' is neither LIF JSON nor openTCS XML",
-                             hint="give a LIF 1.0 .json file or an openTCS model .xml file")
+            raise InputError.single(str(graph_file), "neither LIF JSON nor openTCS XML (it starts with neither "
+                                    "'{' nor '<')", hint="give a LIF 1.0 .json file or an openTCS model .xml file")
         if not foreign.nodes:
-            raise UsageError(f"'{graph_file}' has no nodes")
-        result = import_graph(foreign, grid_m=grid_m, road_width_m=road_width_m)
+            raise InputError.single(str(graph_file), "the graph has no nodes",
+                                    path="layouts[0].nodes" if kind == "lif" else "model.point")
+        try:
+            result = import_graph(foreign, grid_m=grid_m, road_width_m=road_width_m)
+        except GraphTooLarge as exc:
+            raise InputError.single(str(graph_file), str(exc), hint="check --grid-m against the graph's node spacing"
+                                    ) from None
         if not result.roads:
             _messages(graph_file, result)
-            raise UsageError(f"no edge of '{graph_file}' can be a road of the {grid_m:g} m lattice",
-                             hint="check --grid-m against the graph's node spacing")
+            raise InputError.single(str(graph_file), f"no edge can be a road of the {grid_m:g} m lattice (the "
+                                    "messages above say why)", hint="check --grid-m against the graph's node spacing")
         try:
-            atomic_write(output, result.to_yaml(graph_file.name))
+            write_imported(result, output, graph_file.name)
         except OSError as exc:
             raise UsageError(f"cannot write '{output}': {exc.strerror or exc}") from None
         _messages(graph_file, result)

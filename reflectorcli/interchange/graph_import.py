@@ -12,14 +12,21 @@ a node off the lattice, an edge that is curved or not straight and axis-parallel
 from __future__ import annotations
 
 import math
+import os
 import re
 from collections import defaultdict
 from dataclasses import dataclass, field
 
 from reflectorcli.io.yamlio import dump_flow_yaml
-from reflectorcli.model.topology import Lattice, fmt_num, node_id
+from reflectorcli.errors import InputError, Issue
+from reflectorcli.model.topology import MAX_NODES, Lattice, fmt_num, node_id
 
-__all__ = ["ForeignNode", "ForeignEdge", "ForeignGraph", "GraphImport", "LeftOut", "import_graph", "detect_format"]
+__all__ = ["ForeignNode", "ForeignEdge", "ForeignGraph", "GraphImport", "LeftOut", "GraphTooLarge", "import_graph",
+           "detect_format", "write_imported"]
+
+
+class GraphTooLarge(ValueError):
+    """The graph's roads need more lattice points than a map may have (a wrong --grid-m, or huge coordinates)."""
 
 _ID_OK = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$")
 
@@ -274,6 +281,11 @@ def import_graph(g: ForeignGraph, *, grid_m: float, road_width_m: float | None =
                 rid = _clean_id(f"road-{counter}", used, f"road-{counter}")
                 counter += 1
             roads.append((rid, _simplify([pos[n] for n in chain]), own))
+    steps = sum(abs(round((b[0] - a[0]) / grid_m)) + abs(round((b[1] - a[1]) / grid_m))
+                for _rid, pts, _w in roads for a, b in zip(pts, pts[1:]))
+    if steps > MAX_NODES:
+        raise GraphTooLarge(f"the graph's roads make {steps:,} lattice steps of {fmt_num(grid_m)} m, more than a map "
+                            f"holds ({MAX_NODES:,})")
     on_road: set[tuple[int, int]] = set()
     for _rid, pts, _w in roads:
         for (xa, ya), (xb, yb) in zip(pts, pts[1:]):
@@ -295,3 +307,24 @@ def import_graph(g: ForeignGraph, *, grid_m: float, road_width_m: float | None =
     name = g.name or "imported"
     return GraphImport(name, grid_m, (lattice.origin[0], lattice.origin[1]), width, tuple(named), tuple(roads),
                        tuple(sorted(left, key=lambda o: (o.line, o.id))), tuple(renamed))
+
+
+def write_imported(result: GraphImport, output: str | os.PathLike[str], source: str) -> None:
+    """Write the map text atomically after the map loader has read it (a map that is written loads);
+    the loader's problems as :class:`InputError` against ``output``, nothing written."""
+    import tempfile
+    from pathlib import Path
+
+    from reflectorcli.io.files import atomic_write
+    from reflectorcli.model.topology import load_map
+
+    text = result.to_yaml(source)
+    with tempfile.TemporaryDirectory(prefix="reflectorcli-graph-") as tmp:
+        probe = Path(tmp) / Path(output).name
+        probe.write_text(text, encoding="utf-8")
+        try:
+            load_map(probe)
+        except InputError as exc:
+            raise InputError([Issue(str(output), i.line, i.path, f"the imported map does not load: {i.message} "
+                                    "(the file was not written)", i.hint) for i in exc.issues]) from None
+    atomic_write(output, text)

@@ -16,6 +16,7 @@ Read (:func:`read_lif`): nodes, edges, stations, and chargers (a station whose n
 from __future__ import annotations
 
 import json
+import math
 import re
 from typing import Any
 
@@ -112,6 +113,14 @@ class _Lines:
         return self.first.get((key, value), 1) if isinstance(value, str) else 1
 
 
+def _list(v: Any) -> list[Any]:
+    return v if isinstance(v, list) else []
+
+
+def _num(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def read_lif(text: str, *, file: str) -> ForeignGraph:
     """A LIF 1.0 JSON text as a :class:`ForeignGraph`; located :class:`InputError` when it is not one."""
     try:
@@ -127,29 +136,33 @@ def read_lif(text: str, *, file: str) -> ForeignGraph:
     if not isinstance(doc, dict) or not isinstance(doc.get("layouts"), list) or not doc["layouts"]:
         raise InputError.single(file, "not a LIF file: no `layouts` list", line=1, path="layouts",
                                 hint="give a LIF 1.0 JSON file (metaInformation, layouts) or an openTCS model XML")
-    version = (doc.get("metaInformation") or {}).get("lifVersion")
+    meta = doc.get("metaInformation")
+    version = meta.get("lifVersion") if isinstance(meta, dict) else None
     layout = doc["layouts"][0]
     if not isinstance(layout, dict):
         raise InputError.single(file, "layout is not an object", line=1, path="layouts[0]")
     name = str(layout.get("layoutId") or layout.get("layoutName") or "imported")
     nodes: list[ForeignNode] = []
     chargers: set[str] = set()
-    for i, n in enumerate(layout.get("nodes") or []):
+    for key in ("nodes", "edges", "stations"):
+        if key in layout and not isinstance(layout[key], list):
+            bad(f"layouts[0].{key}", f"`{key}` must be a list")
+    for i, n in enumerate(_list(layout.get("nodes"))):
         where = f"layouts[0].nodes[{i}]"
         pos = n.get("nodePosition") if isinstance(n, dict) else None
         if not isinstance(n, dict) or not isinstance(n.get("nodeId"), str) or not isinstance(pos, dict) \
-                or not all(isinstance(pos.get(k), (int, float)) and not isinstance(pos.get(k), bool) for k in "xy"):
-            bad(where, "a node needs a string nodeId and nodePosition {x, y} numbers",
+                or not all(_num(pos.get(k)) for k in "xy"):
+            bad(where, "a node needs a string nodeId and nodePosition {x, y} (finite numbers)",
                 lines.of("nodeId", n.get("nodeId")) if isinstance(n, dict) else 1)
             continue
         nid = n["nodeId"]
-        for props in n.get("vehicleTypeNodeProperties") or []:
-            for a in (props or {}).get("actions") or []:
+        for props in _list(n.get("vehicleTypeNodeProperties")):
+            for a in _list(props.get("actions")) if isinstance(props, dict) else []:
                 if isinstance(a, dict) and a.get("actionType") == "startCharging":
                     chargers.add(nid)
         nodes.append(ForeignNode(nid, float(pos["x"]), float(pos["y"]), (), lines.of("nodeId", nid)))
     edges: list[ForeignEdge] = []
-    for i, e in enumerate(layout.get("edges") or []):
+    for i, e in enumerate(_list(layout.get("edges"))):
         where = f"layouts[0].edges[{i}]"
         if not isinstance(e, dict) or not all(isinstance(e.get(k), str) for k in ("edgeId", "startNodeId", "endNodeId")):
             bad(where, "an edge needs string edgeId, startNodeId and endNodeId",
@@ -159,12 +172,12 @@ def read_lif(text: str, *, file: str) -> ForeignGraph:
         edges.append(ForeignEdge(e["edgeId"], e["startNodeId"], e["endNodeId"], lines.of("edgeId", e["edgeId"]),
                                  m.group("road") if m else None, int(m.group("k")) if m else None,
                                  (m.group("dir") == "+") if m else None, None,
-                                 bool(e.get("trajectory")) or any(bool((p or {}).get("trajectory"))
-                                                                  for p in e.get("vehicleTypeEdgeProperties") or [])))
+                                 bool(e.get("trajectory")) or any(isinstance(p, dict) and bool(p.get("trajectory"))
+                                                                  for p in _list(e.get("vehicleTypeEdgeProperties")))))
     station_nodes: set[str] = set()
-    for s in layout.get("stations") or []:
+    for s in _list(layout.get("stations")):
         if isinstance(s, dict):
-            for nid in s.get("interactionNodeIds") or []:
+            for nid in _list(s.get("interactionNodeIds")):
                 if isinstance(nid, str):
                     station_nodes.add(nid)
                     if str(s.get("stationDescription", "")).lower() == "charger":

@@ -138,6 +138,8 @@ def read_opentcs(text: str, *, file: str) -> ForeignGraph:
     nodes: list[ForeignNode] = []
     for k, pt in enumerate(root.findall("point")):
         try:
+            if pt.get("name") is None:
+                raise ValueError
             nodes.append(ForeignNode(str(pt.get("name")), int(pt.get("positionX")) / 1000.0,
                                      int(pt.get("positionY")) / 1000.0, (), pt.sourceline or 1))
         except (TypeError, ValueError):

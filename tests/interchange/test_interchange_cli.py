@@ -105,7 +105,7 @@ def test_import_graph_leaves_out_what_the_lattice_cannot_hold_with_located_messa
 
 def test_import_graph_refuses_what_is_no_graph(tmp_path: Path) -> None:
     r = run_cli("import-graph", write(tmp_path, "x.txt", "hello"), "--grid-m", "1", "-o", tmp_path / "m.yaml")
-    assert r.exit_code == 2 and "neither LIF JSON nor openTCS XML" in r.stderr
+    assert r.exit_code == 2 and "x.txt:1: <file>: neither LIF JSON nor openTCS XML" in r.stderr
     r = run_cli("import-graph", write(tmp_path, "x.json", "{\"a\": 1}"), "--grid-m", "1", "-o", tmp_path / "m.yaml")
     assert r.exit_code == 2 and "x.json:1: layouts: not a LIF file" in r.stderr
     r = run_cli("import-graph", write(tmp_path, "x.xml", "<plant/>"), "--grid-m", "1", "-o", tmp_path / "m.yaml")
