@@ -130,3 +130,9 @@ def test_imk_refuses_fewer_than_three_reflectors(tmp_path: Path) -> None:
     assert not (tmp_path / "s").exists() or not list((tmp_path / "s").iterdir())  # nothing half-written
     ok = write(tmp_path, "three.yaml", "\n".join(lines[:first + 4] + lines[end:]) + "\n")
     assert run_cli("survey", PAPER, "--layout", ok, "--format", "imk", "-o", tmp_path / "t").exit_code == 0
+
+
+@pytest.mark.parametrize("cmd", ["export", "import-graph"])
+def test_help_has_an_example(cmd: str) -> None:
+    r = run_cli(cmd, "--help")
+    assert r.exit_code == 0 and "Example" in r.stdout and f"reflectorcli {cmd} " in r.stdout
