@@ -70,6 +70,7 @@ def export_cmd(
         from reflectorcli.model.layout import load_layout
         from reflectorcli.model.topology import load_map
         from reflectorcli.planning.placement import generate_layout
+        from reflectorcli.units import json_float
 
         check_writable(output, f"{fmt.value} export")
         refuse_clobber([(f"{fmt.value} export", output)], [map_file, layout_file, mission_file])
@@ -110,7 +111,7 @@ def export_cmd(
             emit_json({"map_id": g.map_id, "map_version": g.map_version, "format": fmt.value, "output": str(output),
                        "bytes": len(text.encode("utf-8")), "nodes": len(g.nodes), "edges": 2 * len(g.pieces),
                        "stations": len(g.stations), "speed_mps": speed,
-                       "tolerance_m": {"min": min(tols), "max": max(tols)} if tols else None,
+                       "tolerance_m": {"min": json_float(min(tols)), "max": json_float(max(tols))} if tols else None,
                        "nodes_without_fix": sum(1 for n in g.nodes if n.tolerance is None)})
         else:
             out.print(f"[bold]Export[/bold] [bold cyan]{g.map_id}[/bold cyan] version {g.map_version} as {fmt.value}: "
