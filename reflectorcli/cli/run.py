@@ -44,6 +44,10 @@ def run_cmd(
     bag_storage: Annotated[str, typer.Option("--bag-storage", metavar="sqlite3|mcap",
                                              help="Storage of a ROS 2 bag.")] = "sqlite3",
     quiet: Quiet = False,
+    bag_ros_distro: Annotated[str, typer.Option(
+        "--bag-ros-distro", metavar="humble|iron|jazzy|kilted|rolling",
+        help="ROS 2 distribution that reads the bag: humble, iron, jazzy write rosbag2 metadata version 8 "
+             "(QoS as a YAML string), kilted and rolling version 9.")] = "humble",
 ) -> None:
     """Dry-run a mission the way the paper's AGV drives it: calibration on the start node, dead
     reckoning with lidar fixes, mismatch handling, and the limit or PID road-centring correction.
@@ -76,11 +80,14 @@ def run_cmd(
         refuse_clobber(outputs, list(mission.input_files))
         note_first_compile()
         if bag is not None:  # the run as a ROS bag (sim.recording, io.bagwriter)
+            from ..io.bagwriter import ROS_DISTROS
             from ..sim.recording import record_run
             from .progress import StageProgress
 
+            if bag_ros_distro not in ROS_DISTROS:
+                raise UsageError(f"unknown --bag-ros-distro '{bag_ros_distro}'", hint=f"use one of {', '.join(ROS_DISTROS)}")
             with StageProgress("bag") as stage:
-                result, bag_path = record_run(mission, bag, fmt=bag_format, storage=bag_storage, seed=seed, scheme=None if scheme is None else scheme.value,
+                result, bag_path = record_run(mission, bag, fmt=bag_format, storage=bag_storage, ros_distro=bag_ros_distro, seed=seed, scheme=None if scheme is None else scheme.value,
                                               record_trace=trace is not None or plot is not None,
                                               progress=lambda k, n: stage("writing", k / max(n, 1)))
         else:

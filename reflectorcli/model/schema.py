@@ -467,6 +467,9 @@ class LayoutFile(Strict_):
     version: Literal[1]
     map_name: Annotated[str, Strict()]
     map: Annotated[str, Strict()] | None = None
+    #: the layout's content version (``Layout.map_version``), written for the fleet's map id;
+    #: informative only: it is recomputed from the reflectors on load
+    map_version: Annotated[str, Strict()] | None = None
     diameter_m: ReflectorSize  # type: ignore[valid-type]
     height_m: Height = 0.2  # type: ignore[valid-type]
     calibration_nodes: list[Annotated[str, Strict()]] = []
