@@ -154,12 +154,6 @@ class Reflectors:
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
         return cls(xy, FLAT, width, facing, max_incidence)
 
-    @classmethod
-    def concat(cls, parts: Sequence["Reflectors"]) -> "Reflectors":
-        return cls(np.concatenate([p.xy for p in parts]).reshape(-1, 2), np.concatenate([p.kind for p in parts]),
-                   np.concatenate([p.size for p in parts]), np.concatenate([p.facing for p in parts]),
-                   np.concatenate([p.max_incidence for p in parts]))
-
     def __len__(self) -> int:
         return len(self.xy)
 

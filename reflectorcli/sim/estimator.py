@@ -29,10 +29,7 @@ if TYPE_CHECKING:
     from .sensors import Lidar
 
 __all__ = ["Calibration", "calibrate", "make_corner_localizer", "FixDecision", "MismatchHandler", "TrackFix",
-           "TrackingLocalizer", "EdgeGuard", "wrap"]
-
-
-wrap = wrap_angle  # the package's one wrapping rule (geometry.angles)
+           "TrackingLocalizer", "EdgeGuard"]
 
 
 @dataclass(frozen=True)
@@ -624,22 +621,3 @@ class _GateGrid:
         #: the coordinates as contiguous columns (what the compiled fit reads)
         self.xs_a = np.ascontiguousarray(xy[:, 0])
         self.ys_a = np.ascontiguousarray(xy[:, 1])
-
-    def match(self, mx: np.ndarray, my: np.ndarray) -> np.ndarray:
-        """Index of the reflector within the gate of each point, or -1."""
-        ix = ((mx - self.x0) * (1.0 / self.c)).astype(np.int64)
-        iy = ((my - self.y0) * (1.0 / self.c)).astype(np.int64)
-        key = ix * self.ny + iy
-        np.clip(key, 0, len(self.slot0) - 1, out=key)
-        cand = self.slot0[key]
-        q = self.xy[cand]
-        d2 = (q[:, 0] - mx) ** 2 + (q[:, 1] - my) ** 2
-        if self.two:
-            c1 = self.slot1[key]
-            q1 = self.xy[c1]
-            d21 = (q1[:, 0] - mx) ** 2 + (q1[:, 1] - my) ** 2
-            better = (c1 >= 0) & (d21 < d2)
-            cand = np.where(better, c1, cand)
-            d2 = np.where(better, d21, d2)
-        out = np.where((cand >= 0) & (d2 <= self.gate2), cand, -1)
-        return out

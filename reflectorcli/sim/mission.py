@@ -148,14 +148,6 @@ class Mission:
         return self.spec.seed
 
     @property
-    def scheme(self) -> str:
-        """The road-centring scheme the mission uses (``auto`` resolved by the grid spacing)."""
-        s = self.spec.control.scheme
-        if s == "auto":
-            return "limit" if self.topo.lattice.spacing >= 1.0 else "pid"
-        return s
-
-    @property
     def start_corners(self) -> Any:
         """Indices into the layout of the start node's corner reflectors (four on a plain road)."""
         return self.corners_of(self.spec.start.node)

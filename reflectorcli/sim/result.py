@@ -308,10 +308,6 @@ class RunResult:
     fix_outliers: int = 0
     fix_max_m: float = math.nan
 
-    @property
-    def real_time_factor(self) -> float:
-        return self.sim_time_s / self.wall_time_s if self.wall_time_s > 0 else math.inf
-
     @classmethod
     def build(cls, *, mission: Mission, seed: int, scheme: str, reached: bool, on_road: bool, timed_out: bool,
               sim_time_s: float, distance_m: float, final_error: float, steps: int, calibration: Calibration,
