@@ -23,6 +23,16 @@ from reflectorcli.io.files import atomic_write, read_text
 from reflectorcli.io.yamlio import dump_flow_yaml, load_marked
 from reflectorcli.model.schema import LayoutFile, validate
 from reflectorcli.model.topology import Topology, fmt_num
+from reflectorcli.model.vocab import (
+    DROP_REASONS,
+    LAYOUT_KIND,
+    LAYOUT_VERSION,
+    START_CASES,
+    DropReason,
+    LayoutKind,
+    Side,
+    StartCase,
+)
 from reflectorcli.units import MAX_COORD_M, json_float
 
 __all__ = [
@@ -42,12 +52,6 @@ __all__ = [
 
 #: Spots closer than this are one reflector (metres).
 MERGE_TOL = 0.01
-#: Why a planned spot holds no reflector, in the order they are tested.
-DROP_REASONS = ("corridor", "obstacle", "omit")
-#: Start cases of a mission (CONTRACT.md) and the node tag that makes a node eligible for each.
-START_CASES = ("charger", "previous_target", "return_path")
-LAYOUT_KIND = "reflectorcli/layout"
-LAYOUT_VERSION = 1
 
 
 
@@ -194,7 +198,7 @@ def write_layout(layout: Layout, path: str | os.PathLike[str], *, origin: str | 
 # ----------------------------------------------------------------------------- fast reading
 # A general YAML parser needs seconds for a 16,000-reflector layout. The form layout_to_yaml
 # writes is YAML whose values are all JSON (json.dumps through dump_flow_yaml): so each value is
-# decoded by msgspec into this mirror of schema.LayoutFile (a test keeps the two alike), in
+# decoded by msgspec into this mirror of schema.LayoutFile, in
 # milliseconds. Any other form (hand edits, other YAML styles) or any value the mirror refuses
 # goes the YAML way, which validates with LayoutFile and says where.
 
@@ -207,13 +211,13 @@ class _Reflector(msgspec.Struct, forbid_unknown_fields=True, frozen=True, gc=Fal
     y: _Coord
     road: Optional[str] = None
     node: Optional[str] = None
-    side: Literal["left", "right", "extra", "surveyed"] = "surveyed"
+    side: Side = "surveyed"
 
 
 class _Dropped(msgspec.Struct, forbid_unknown_fields=True, frozen=True, gc=False):
     x: _Coord
     y: _Coord
-    reason: Literal["corridor", "obstacle", "omit"]
+    reason: DropReason
     road: str
     node: str
     by: Optional[str] = None
@@ -221,11 +225,11 @@ class _Dropped(msgspec.Struct, forbid_unknown_fields=True, frozen=True, gc=False
 
 class _StartNode(msgspec.Struct, forbid_unknown_fields=True, frozen=True, gc=False):
     node: str
-    roles: list[Literal["charger", "previous_target", "return_path"]]
+    roles: list[StartCase]
 
 
 class _LayoutDoc(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
-    kind: Literal["reflectorcli/layout"]
+    kind: LayoutKind
     version: Literal[1]
     map_name: str
     diameter_m: Annotated[float, msgspec.Meta(gt=0)]
@@ -301,7 +305,7 @@ def load_layout(path: str | os.PathLike[str]) -> Layout:
 
 def _layout_from_spec(spec: LayoutFile | _LayoutDoc, file: str) -> Layout:
     seen: dict[str, int] = {}
-    dups = []
+    dups: list[tuple[int, str]] = []
     for k, r in enumerate(spec.reflectors):
         if r.id in seen:
             dups.append((k, r.id))

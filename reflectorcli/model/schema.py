@@ -22,7 +22,17 @@ from pydantic import (
 
 from reflectorcli.errors import InputError, Issue, did_you_mean, format_path
 from reflectorcli.io.yamlio import Marked
-from reflectorcli.model.scheme import SCHEME_NAMES
+from reflectorcli.model.vocab import (
+    DropReason,
+    FixKind,
+    LayoutKind,
+    MountKind,
+    ObstacleKind,
+    ReflectorType,
+    SchemeName,
+    Side,
+    StartCase,
+)
 from reflectorcli.units import MAX_COORD_M
 
 __all__ = [
@@ -62,8 +72,6 @@ Coord = Annotated[float, Strict(), Field(ge=-MAX_COORD_M, le=MAX_COORD_M, allow_
 Point = Annotated[list[Coord], Len(2, 2)]
 #: Identifiers: letters, digits, ``_ . -``; must not start with a dot or dash.
 Id = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$", max_length=64)]
-#: A road-centring scheme's name (:class:`reflectorcli.model.scheme.Scheme`).
-SchemeName = Literal[SCHEME_NAMES]  # type: ignore[valid-type]
 
 
 class Strict_(BaseModel):
@@ -99,7 +107,7 @@ class RoadSpec(Strict_):
 
 class ObstacleSpec(Strict_):
     id: Id
-    kind: Literal["shelf", "wall", "column", "other"] = "other"
+    kind: ObstacleKind = "other"
     rect: Annotated[list[Coord], Len(4, 4)] | None = None
     polygon: Annotated[list[Point], Len(3, 10_000)] | None = None
     repeat: Repeat | None = None
@@ -118,7 +126,6 @@ class ReferenceSpec(Strict_):
     repeat: Repeat | None = None
 
 
-ReflectorType = Literal["cylinder", "flat"]
 #: an angle of incidence: above 0, at most 90 degrees
 Incidence = Annotated[float, Strict(), Field(gt=0, le=90, allow_inf_nan=False)]
 
@@ -207,7 +214,7 @@ class MountSpec(Strict_):
     """
 
     id: Id
-    kind: Literal["wall", "column", "upright", "other"] = "other"
+    kind: MountKind = "other"
     points: Annotated[list[Point], Len(2, 10_000)] | None = None
     at: Point | None = None
     pitch_m: PosNum | None = None
@@ -410,13 +417,13 @@ class LayoutReflectorSpec(Strict_):
     y: Coord
     road: Annotated[str, Strict()] | None = None
     node: Annotated[str, Strict()] | None = None
-    side: Literal["left", "right", "extra", "surveyed", "mount"] = "surveyed"
+    side: Side = "surveyed"
 
 
 class LayoutDroppedSpec(Strict_):
     x: Coord
     y: Coord
-    reason: Literal["corridor", "obstacle", "omit"]
+    reason: DropReason
     road: Annotated[str, Strict()]
     node: Annotated[str, Strict()]
     by: Annotated[str, Strict()] | None = None
@@ -424,13 +431,13 @@ class LayoutDroppedSpec(Strict_):
 
 class StartNodeSpec(Strict_):
     node: Annotated[str, Strict()]
-    roles: list[Literal["charger", "previous_target", "return_path"]]
+    roles: list[StartCase]
 
 
 class LayoutFile(Strict_):
     """A layout written by ``reflectorcli layout -o`` (or an as-built layout from ``survey``)."""
 
-    kind: Literal["reflectorcli/layout"]
+    kind: LayoutKind
     version: Literal[1]
     map_name: Annotated[str, Strict()]
     map: Annotated[str, Strict()] | None = None
@@ -482,7 +489,7 @@ def _bounded(lo: float, hi: float, *, lo_open: bool = False) -> Any:
 class MissionStartSpec(Strict_):
     """Where the task starts: a calibration node, in one of the method's three start cases."""
 
-    case: Literal["charger", "previous_target", "return_path"]
+    case: StartCase
     node: NodeRef
     #: the AGV's heading on the node; default: along the first road of the route
     heading_deg: _bounded(-360, 360) | None = None  # type: ignore[valid-type]
@@ -584,7 +591,7 @@ class LocalizationSpec(Strict_):
     #: kept for older files; the estimator (an EKF) weighs the compass by its noise instead
     compass_time_constant_s: _bounded(0, 1000, lo_open=True) = 2.0  # type: ignore[valid-type]
     #: what the AGV navigates on: the full least-squares fix, or the paper's two-reflector fix
-    fix: Literal["full", "paper"] = "full"
+    fix: FixKind = "full"
     #: a fix is a mismatch when it is further than mismatch_threshold_m from the estimate and its
     #: innovation's squared Mahalanobis distance (2 dof) exceeds this (13.8: 99.9 %)
     mismatch_gate_chi2: _bounded(0, 1e6) = 13.8  # type: ignore[valid-type]
