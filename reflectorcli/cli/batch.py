@@ -24,6 +24,7 @@ from .common import (
     out,
     parse_levels,
     refuse_clobber,
+    warn_issues,
 )
 from .progress import progress_bar
 
@@ -85,6 +86,7 @@ def batch_cmd(
             raise UsageError("--levels needs --study")
         refuse_clobber([("run table", output), ("plot", plot)], [mission_file])
         mission = load_mission(mission_file)
+        warn_issues(mission.warnings)
         note_first_compile()
         refuse_clobber([("run table", output), ("plot", plot)], list(mission.input_files))
         ranges = randomize_spec(mission)

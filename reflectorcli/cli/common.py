@@ -9,16 +9,16 @@ from __future__ import annotations
 import json
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import typer
 
-from ..errors import ExitCode, InputError, UsageError
+from ..errors import ExitCode, InputError, Issue, UsageError
 
-__all__ = ["app", "out", "err", "handled", "emit_json", "check_writable", "EXIT_OK", "EXIT_FAIL",
+__all__ = ["app", "out", "err", "handled", "warn_issues", "emit_json", "check_writable", "EXIT_OK", "EXIT_FAIL",
            "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPT", "parse_levels", "refuse_clobber"]
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_BUG, EXIT_INTERRUPT = ExitCode.OK, ExitCode.FAIL, ExitCode.INPUT, ExitCode.BUG, ExitCode.INTERRUPT
@@ -75,6 +75,13 @@ err: Console = _LazyConsole(stderr=True, highlight=False)  # type: ignore[assign
 def _print_error(text: str) -> None:
     sys.stderr.write(text.rstrip("\n") + "\n")
     sys.stderr.flush()
+
+
+def warn_issues(issues: Iterable[Issue]) -> None:
+    """Located warnings (a deprecated key, ...) on stderr, in the errors' form: the run goes on."""
+    for issue in issues:
+        _print_error(f"{issue.file}:{issue.line}: {issue.path}: warning: {issue.message}"
+                     + (f"\n    hint: {issue.hint}" if issue.hint else ""))
 
 
 @contextmanager

@@ -19,6 +19,7 @@ from .common import (
     note_first_compile,
     out,
     refuse_clobber,
+    warn_issues,
 )
 
 
@@ -57,6 +58,7 @@ def run_cmd(
         check_plot(plot)
         refuse_clobber([("trace", trace), ("plot", plot)], [mission_file])
         mission = load_mission(mission_file)
+        warn_issues(mission.warnings)
         refuse_clobber([("trace", trace), ("plot", plot)], list(mission.input_files))
         note_first_compile()
         if bag is not None:  # the run as a ROS bag (sim.recording, io.bagwriter)

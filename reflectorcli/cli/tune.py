@@ -18,6 +18,7 @@ from .common import (
     out,
     parse_levels,
     refuse_clobber,
+    warn_issues,
 )
 from .progress import progress_bar
 
@@ -80,6 +81,7 @@ def tune_cmd(
                     raise UsageError(f"--{stage}-values must not be negative")
                 ladders[stage] = tuple(values)
         mission = load_mission(mission_file)
+        warn_issues(mission.warnings)
         note_first_compile()
         refuse_clobber([("tuned mission", output), ("run log", log)], list(mission.input_files))
         ranges = randomize_spec(mission)

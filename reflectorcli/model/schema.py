@@ -8,6 +8,7 @@ once, in :mod:`reflectorcli.model.topology`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Annotated, Any, Literal, TypeVar
 
 from annotated_types import Len
@@ -55,6 +56,9 @@ __all__ = [
     "MapLidarPart",
     "Strict_",
     "validate",
+    "Deprecated",
+    "deprecated_fields",
+    "deprecated_keys",
     "LayoutReflectorSpec",
     "LayoutDroppedSpec",
     "StartNodeSpec",
@@ -261,6 +265,62 @@ class MapLidarPart(BaseModel):
     grid: Any
     roads: Any
     lidar: LidarSpec = LidarSpec()
+
+
+@dataclass(frozen=True)
+class Deprecated:
+    """Marks a field as kept for older files only: still accepted, never read, and warned about
+    (located, with the way on) by :func:`deprecated_keys`. Use as ``Annotated[T, Deprecated(...)]``."""
+
+    #: why the key no longer does anything
+    why: str
+    #: what to do instead
+    way_on: str
+
+
+def deprecated_fields(model: type[BaseModel]) -> dict[str, Deprecated]:
+    """The fields of ``model`` (not of nested models) marked :class:`Deprecated`."""
+    out: dict[str, Deprecated] = {}
+    for name, info in model.model_fields.items():
+        for meta in info.metadata:
+            if isinstance(meta, Deprecated):
+                out[name] = meta
+    return out
+
+
+def deprecated_keys(model: type[BaseModel], marked: Marked) -> tuple[Issue, ...]:
+    """A located warning for each deprecated key present in ``marked.data`` (a file that
+    :func:`validate` accepted against ``model``), in file order.
+
+    >>> from reflectorcli.io.yamlio import Marked
+    >>> m = Marked("m.yaml", {"localization": {"fix_gain": 0.5}}, {(): 1, ("localization", "fix_gain"): 7})
+    >>> [f"{i.line} {i.path}" for i in deprecated_keys(MissionFile, m)]
+    ['7 localization.fix_gain']
+    """
+    found: list[Issue] = []
+
+    def walk(cls: type[BaseModel], data: Any, loc: tuple[str | int, ...]) -> None:
+        if isinstance(data, list):
+            for k, item in enumerate(data):
+                walk(cls, item, (*loc, k))
+            return
+        if not isinstance(data, dict):
+            return
+        old = deprecated_fields(cls)
+        for key, value in data.items():
+            info = cls.model_fields.get(key)
+            if info is None:
+                continue
+            if key in old:
+                found.append(marked.issue((*loc, key), f"'{key}' is deprecated: {old[key].why}", old[key].way_on))
+                continue
+            inner = _innermost_model(info.annotation)
+            if inner is not None:
+                walk(inner, value, (*loc, key))
+
+    walk(model, marked.data, ())
+    return tuple(sorted(found))
+
 
 
 M = TypeVar("M", bound=BaseModel)
@@ -583,13 +643,17 @@ class ControlSpec(Strict_):
 class LocalizationSpec(Strict_):
     mismatch_threshold_m: _bounded(0, 10, lo_open=True) = 0.05  # type: ignore[valid-type]
     #: kept for older files; the estimator (an EKF) weighs each fix by its covariance instead
-    fix_gain: _bounded(0, 1, lo_open=True) = 0.5  # type: ignore[valid-type]
+    fix_gain: Annotated[_bounded(0, 1, lo_open=True), Deprecated(  # type: ignore[valid-type]
+        "ignored since the estimator became an EKF, which weighs each fix by its covariance",
+        "delete the key; to trust fixes less, raise sensors' noise or lower localization.max_fix_std_m")] = 0.5
     #: scans averaged for the calibration at the start node
     calibration_scans: Annotated[int, Strict(), Field(ge=1, le=100)] = 5
     #: fixes whose position standard deviation exceeds this are not used
     max_fix_std_m: _bounded(0, 10, lo_open=True) = 0.05  # type: ignore[valid-type]
     #: kept for older files; the estimator (an EKF) weighs the compass by its noise instead
-    compass_time_constant_s: _bounded(0, 1000, lo_open=True) = 2.0  # type: ignore[valid-type]
+    compass_time_constant_s: Annotated[_bounded(0, 1000, lo_open=True), Deprecated(  # type: ignore[valid-type]
+        "ignored since the estimator became an EKF, which weighs the compass by its noise",
+        "delete the key; the compass is weighed by sensors.compass_noise_deg")] = 2.0
     #: what the AGV navigates on: the full least-squares fix, or the paper's two-reflector fix
     fix: FixKind = "full"
     #: a fix is a mismatch when it is further than mismatch_threshold_m from the estimate and its

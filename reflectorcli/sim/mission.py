@@ -23,7 +23,7 @@ from typing import Any
 
 from reflectorcli.io.yamlio import Marked, load_marked
 from reflectorcli.model.layout import Layout, load_layout
-from reflectorcli.model.schema import MissionFile, validate
+from reflectorcli.model.schema import MissionFile, deprecated_keys, validate
 from reflectorcli.model.topology import Topology, load_map
 from reflectorcli.planning.placement import generate_layout
 
@@ -118,6 +118,8 @@ class Mission:
     world_layout: Layout | None = None
     #: the ``world.obstacles`` (unmapped, they block the laser)
     world_obstacles: tuple[Any, ...] = ()
+    #: located warnings about the file (deprecated keys), for the command to show
+    warnings: tuple[Issue, ...] = field(default=(), compare=False)
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
@@ -282,7 +284,7 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
         if more:
             raise InputError([*schema_error.issues, *more]) from None
         raise
-    return _build(spec, Path(path), marked, None, None)
+    return replace(_build(spec, Path(path), marked, None, None), warnings=deprecated_keys(MissionFile, marked))
 
 
 def _node_issues_of_raw(marked: Marked, path: Path) -> list[Issue]:
