@@ -17,9 +17,10 @@ The pieces, in the order an import runs them:
 
 Example
 -------
->>> from reflectorcli.dxfimport import ImportOptions, import_drawing, render_map  # doctest: +SKIP
->>> imp = import_drawing("maps/small-warehouse.dxf", ImportOptions(grid_m=1.0))  # doctest: +SKIP
->>> print(render_map(imp))                                                       # doctest: +SKIP
+>>> from reflectorcli.dxfimport import ImportOptions, import_drawing, render_map
+>>> imp = import_drawing("maps/small-warehouse.dxf", ImportOptions(grid_m=1.0))
+>>> print(render_map(imp).splitlines()[4])
+name: small-warehouse
 """
 
 from __future__ import annotations

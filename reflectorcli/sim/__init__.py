@@ -1,8 +1,8 @@
 """The mission simulator: vehicle, sensors, the AGV's software, and the tracking summary.
 
->>> from reflectorcli.sim import load_mission, simulate          # doctest: +SKIP
->>> result = simulate(load_mission("missions/pick-run.yaml"))    # doctest: +SKIP
->>> result.summary()["reached_goal"]                             # doctest: +SKIP
+>>> from reflectorcli.sim import load_mission, simulate
+>>> result = simulate(load_mission("missions/pick-run.yaml"))
+>>> result.summary()["reached_goal"]
 True
 """
 
