@@ -13,7 +13,7 @@ import statistics
 import time
 from pathlib import Path
 
-from reflectorcli.planning.asbuilt import compare_as_built
+from reflectorcli.asbuilt import compare_as_built
 from reflectorcli.io.measured import parse_measured
 from reflectorcli.planning.placement import generate_layout
 from reflectorcli.survey.formats import SURVEY_FORMATS, render_survey

@@ -75,7 +75,7 @@ def map_reflectors_cmd(
         finally:
             stage.close()
         if output is not None:
-            built = res.as_built()
+            built = res.as_built(topo)
             write_layout(built, output, origin=f"as built, mapped by `reflectorcli map-reflectors` from {bag.name}")
         if plot is not None:
             from ..report.mapping_plot import plot_mapping

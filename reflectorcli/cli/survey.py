@@ -164,7 +164,7 @@ def _write_sheets(topo, plan, formats, output_dir, zone_m, imk, json_out, inputs
 
 def _run_check(topo, plan, measured_path, tolerance_m, write_layout_path, json_out) -> None:  # type: ignore[no-untyped-def]
     from reflectorcli.io.measured import read_measured
-    from reflectorcli.planning.asbuilt import compare_as_built, write_as_built_layout
+    from reflectorcli.asbuilt import compare_as_built, write_as_built_layout
 
     measured = read_measured(measured_path)
     result = compare_as_built(plan, measured, tolerance=tolerance_m)

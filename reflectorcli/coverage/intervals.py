@@ -67,6 +67,7 @@ from numpy.typing import NDArray
 
 from reflectorcli.geometry.fisher import std_from_fisher
 from reflectorcli.geometry.sight import ConvexParts, convex_parts, shadow_on_line, sightline_blocked
+from reflectorcli.geometry.sweep import sort_by_key, subtract_intervals
 from reflectorcli.planning.placement import corner_spots
 from reflectorcli.units import json_float
 
@@ -505,7 +506,7 @@ def _visibility(xy: NDArray[np.float64], segs: _Segs, parts: ConvexParts, m: flo
     touched[sh_key] = True
     free = np.flatnonzero(alive & ~touched)
     part = np.flatnonzero(alive & touched)
-    vk, va, vb = _subtract(part, pc_a[part], pc_b[part], sh_key, sh_lo2, sh_hi2)
+    vk, va, vb = subtract_intervals(part, pc_a[part], pc_b[part], sh_key, sh_lo2, sh_hi2)
     key = np.concatenate([free, vk])
     t0 = np.concatenate([pc_a[free], va])
     t1 = np.concatenate([pc_b[free], vb])
@@ -628,36 +629,6 @@ def _shadows(xy: NDArray[np.float64], segs: _Segs, parts: ConvexParts, si: NDArr
     if not out_p:
         return empty
     return np.concatenate(out_p), np.concatenate(out_lo), np.concatenate(out_hi)
-
-
-def _subtract(pc_key: NDArray[np.int64], pc_a: NDArray[np.float64], pc_b: NDArray[np.float64],
-              sh_key: NDArray[np.int64], sh_lo: NDArray[np.float64],
-              sh_hi: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
-    """Pieces minus the union of the shadows with the same key, by one sweep over all keys at once.
-
-    Each key's events sum to zero, so a global cumulative sum restarts at zero for every key.
-    """
-    n_pc, n_sh = len(pc_key), len(sh_key)
-    if not n_pc:
-        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
-    key = np.concatenate([pc_key, pc_key, sh_key, sh_key])
-    pos = np.concatenate([pc_a, pc_b, sh_lo, sh_hi])
-    d_base = np.concatenate([np.ones(n_pc, np.int64), -np.ones(n_pc, np.int64), np.zeros(2 * n_sh, np.int64)])
-    d_sh = np.concatenate([np.zeros(2 * n_pc, np.int64), np.ones(n_sh, np.int64), -np.ones(n_sh, np.int64)])
-    order = np.lexsort((pos, key))
-    key, pos, d_base, d_sh = key[order], pos[order], d_base[order], d_sh[order]
-    base = np.cumsum(d_base)
-    shade = np.cumsum(d_sh)
-    vis = (key[:-1] == key[1:]) & (base[:-1] > 0) & (shade[:-1] == 0) & (pos[1:] > pos[:-1])
-    k = np.flatnonzero(vis)
-    vk, va, vb = key[k], pos[k], pos[k + 1]
-    if len(k) > 1:
-        # merge neighbouring elementary intervals of one key (split only by coinciding events)
-        join = np.concatenate([[False], (vk[1:] == vk[:-1]) & (va[1:] <= vb[:-1])])
-        start = np.flatnonzero(~join)
-        vb = np.maximum.reduceat(vb, start)
-        va, vk = va[start], vk[start]
-    return vk, va, vb
 
 
 # --- rule 5 along the segments
@@ -806,23 +777,11 @@ def _count(vis: _Vis, segs: _Segs, m: float, rule: Any = None) -> _Counts:
     pos = np.concatenate([s0, s1, np.zeros(n_chan), segs.length[all_c // 4]])
     d = np.concatenate([np.ones(len(chan), np.int64), -np.ones(len(chan), np.int64),
                         np.zeros(2 * n_chan, np.int64)])
-    order = _sort_by_group(c, pos)
+    order = sort_by_key(c, pos)
     c, pos, d = c[order], pos[order], d[order]
     cnt = np.cumsum(d)
     k = np.flatnonzero((c[:-1] == c[1:]) & (pos[1:] > pos[:-1]))
     return _Counts(c[k], pos[k], pos[k + 1], cnt[k])
-
-
-def _sort_by_group(group: NDArray[np.int64], pos: NDArray[np.float64]) -> NDArray[np.int64]:
-    """Order by (group, pos): one float key when it resolves positions to a nanometre (3x
-    faster than a two-key lexsort), else the lexsort."""
-    if not len(pos):
-        return np.zeros(0, dtype=np.int64)
-    lo = float(pos.min())
-    width = 2.0 ** math.ceil(math.log2(max(float(pos.max()) - lo, 1e-9) + 1.0))
-    if float(group.max()) * width * 2.3e-16 > 1e-9:
-        return np.lexsort((pos, group))
-    return np.argsort(group * width + (pos - lo), kind="stable")
 
 
 def _runs(chan: NDArray[np.int64], s0: NDArray[np.float64], s1: NDArray[np.float64],

@@ -11,8 +11,9 @@ import math
 from typing import TypeVar
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["TWO_PI", "wrap_angle"]
+__all__ = ["TWO_PI", "wrap_angle", "wrap_angles"]
 
 TWO_PI = 2.0 * math.pi
 
@@ -23,3 +24,12 @@ def wrap_angle(a: A) -> A:
     """``a`` wrapped to ``[-pi, pi)``; a float or a numpy array, elementwise (the same arithmetic
     for both, so scalar and vectorised code agree to the bit)."""
     return (a + math.pi) % TWO_PI - math.pi
+
+
+def wrap_angles(a: ArrayLike) -> NDArray[np.float64]:
+    """:func:`wrap_angle` on anything array-like (a list, a scalar, an array), as a float array.
+
+    >>> wrap_angles([0.0, 4.0]).round(6).tolist()
+    [0.0, -2.283185]
+    """
+    return wrap_angle(np.asarray(a, dtype=float))

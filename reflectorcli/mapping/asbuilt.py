@@ -17,18 +17,21 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..asbuilt.compare import within_tolerance
+from ..asbuilt.layout import build_as_built
 from ..errors import InputError
 from ..geometry.visibility import LidarRule, Reflectors, visible
 from ..io.drive import Drive, read_drive
 from ..localize.extract import choose_threshold, extract_reflectors
 from ..model.layout import Layout
+from ..model.topology import Topology
 from .adjust import adjust
 from .associate import cluster_unexpected, compose, track_and_associate
 
@@ -68,8 +71,8 @@ class MappingResult:
 
     @property
     def out_of_tolerance(self) -> tuple[str, ...]:
-        err = np.hypot(*self.deviation.T)
-        return tuple(rid for rid, e, ok in zip(self.plan.ids, err, self.estimated) if ok and e > self.tolerance)
+        within = within_tolerance(self.plan.xy, self.xy, self.tolerance)
+        return tuple(rid for rid, w, ok in zip(self.plan.ids, within, self.estimated) if ok and not w)
 
     @property
     def ok(self) -> bool:
@@ -90,18 +93,15 @@ class MappingResult:
                 "out_of_tolerance": list(self.out_of_tolerance), "not_covered": list(self.not_covered),
                 "tolerance_m": self.tolerance, **self.stats}
 
-    def as_built(self) -> Layout:
-        """The plan with the estimates, without the missing ones, with the unexpected ones added
-        (ids ``U1``, ``U2``, …; side ``surveyed``); not-covered reflectors stay at their plan spot."""
-        keep = [k for k, rid in enumerate(self.plan.ids) if rid not in set(self.missing)]
-        xy = np.where(self.estimated[:, None], self.xy, self.plan.xy)[keep]
-        p = self.plan
-        n_u = len(self.unexpected_xy)
-        return replace(p, ids=tuple(p.ids[k] for k in keep) + tuple(f"U{k + 1}" for k in range(n_u)),
-                       xy=np.vstack([xy, self.unexpected_xy]) if n_u else xy,
-                       road=tuple(p.road[k] for k in keep) + (None,) * n_u,
-                       node=tuple(p.node[k] for k in keep) + (None,) * n_u,
-                       side=tuple(p.side[k] for k in keep) + ("surveyed",) * n_u)
+    def as_built(self, topo: Topology) -> Layout:
+        """The as-built layout by the rule of :mod:`reflectorcli.asbuilt.layout`: the estimates,
+        without the missing ones, with the unexpected ones added (ids ``U1``, ``U2``, …); a
+        not-covered reflector stays at its plan spot (the drive says nothing against it)."""
+        gone = set(self.missing)
+        at = np.where(self.estimated[:, None], self.xy, self.plan.xy)
+        found = {rid: (float(at[k, 0]), float(at[k, 1])) for k, rid in enumerate(self.plan.ids) if rid not in gone}
+        unexpected = [(f"U{k + 1}", float(x), float(y)) for k, (x, y) in enumerate(self.unexpected_xy.tolist())]
+        return build_as_built(topo, self.plan, found, unexpected, self.out_of_tolerance)
 
 
 #: scans used: one per this much travel, or this much turn

@@ -1,7 +1,8 @@
-"""Where reflectors go: the paper's placement rule and the as-built comparison.
+"""Where reflectors go: the paper's placement rule.
 
 - :mod:`.placement` corner spots of every node's cell -> :class:`~reflectorcli.model.layout.Layout`
-- :mod:`.asbuilt`   measured positions against the plan, and the as-built layout
+
+The as-built comparison lives in :mod:`reflectorcli.asbuilt`.
 """
 
 from __future__ import annotations

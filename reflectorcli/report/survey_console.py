@@ -7,7 +7,7 @@ from rich.table import Table
 from rich.text import Text
 
 from reflectorcli.model.layout import Layout
-from reflectorcli.planning.asbuilt import AsBuiltCheck
+from reflectorcli.asbuilt.compare import AsBuiltCheck
 
 __all__ = ["as_built_summary"]
 

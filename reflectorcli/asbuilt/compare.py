@@ -1,4 +1,4 @@
-"""The as-built check: measured reflector positions against the plan, and the as-built layout.
+"""The as-built comparison: measured reflector positions against the plan, by id.
 
 Reflectors are matched **by id** (the measured file is read by :mod:`reflectorcli.io.measured`):
 
@@ -9,17 +9,14 @@ Reflectors are matched **by id** (the measured file is read by :mod:`reflectorcl
 - a measured id that is not in the plan is *unexpected* (an extra pole, or a mistyped id: the
   nearest planned reflector is reported to tell which).
 
-:func:`as_built_layout` turns the result into a layout (measured positions, missing reflectors
-removed, unexpected ones added with side ``surveyed``) that ``check --layout`` can load to show
-what the deviations cost in coverage. A calibration node of the plan stays one only when every
-corner spot of every road through it still holds its reflector within tolerance: a node is
-calibrated by standing centred between those reflectors, so a displaced corner biases it.
+The positions come from a survey sheet (``survey --check``) or from a drive (``map-reflectors``);
+both judge a deviation by :func:`within_tolerance`. :mod:`reflectorcli.asbuilt.layout` turns
+either result into the as-built layout.
 """
 
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass
 from functools import cached_property
 from typing import Any
@@ -28,9 +25,9 @@ import numpy as np
 
 from reflectorcli.errors import InputError, Issue, UsageError
 from reflectorcli.io.measured import Measured
-from reflectorcli.model.layout import MERGE_TOL, Layout, write_layout
-from reflectorcli.model.topology import Topology
-from reflectorcli.planning.placement import corner_spots
+from numpy.typing import ArrayLike, NDArray
+
+from reflectorcli.model.layout import Layout
 from reflectorcli.units import json_float
 
 __all__ = [
@@ -38,9 +35,8 @@ __all__ = [
     "Deviation",
     "Unexpected",
     "AsBuiltCheck",
+    "within_tolerance",
     "compare_as_built",
-    "as_built_layout",
-    "write_as_built_layout",
 ]
 
 
@@ -148,6 +144,22 @@ _r = json_float
 # ----------------------------------------------------------------------------- comparing
 
 
+#: a deviation written as exactly the tolerance passes (a hair of slack for the decimal digits)
+TOLERANCE_SLACK_M = 1e-9
+
+
+def within_tolerance(planned: ArrayLike, measured: ArrayLike, tolerance: float) -> NDArray[np.bool_]:
+    """Whether each measured position is within ``tolerance`` metres of its planned one: the one
+    judgement of ``survey --check`` and ``map-reflectors``.
+
+    >>> within_tolerance([[0.0, 0.0], [1.0, 1.0]], [[0.02, 0.0], [1.0, 1.03]], 0.02).tolist()
+    [True, False]
+    """
+    p = np.asarray(planned, dtype=float).reshape(-1, 2)
+    m = np.asarray(measured, dtype=float).reshape(-1, 2)
+    return np.asarray(np.hypot(m[:, 0] - p[:, 0], m[:, 1] - p[:, 1]) <= tolerance + TOLERANCE_SLACK_M)
+
+
 def compare_as_built(plan: Layout, measured: Measured, *, tolerance: float = DEFAULT_TOLERANCE_M) -> AsBuiltCheck:
     """Match ``measured`` to ``plan`` by id; deviations, missing and unexpected reflectors.
 
@@ -167,10 +179,8 @@ def compare_as_built(plan: Layout, measured: Measured, *, tolerance: float = DEF
             continue
         px, py = plan.xy[k]
         mx, my = measured.xy[m]
-        err = math.hypot(mx - px, my - py)
-        # a hair of slack so that a deviation written as exactly the tolerance passes
-        deviations.append(Deviation(rid, float(px), float(py), float(mx), float(my), measured.lines[m],
-                                    ok=err <= tolerance + 1e-9))
+        ok = bool(within_tolerance((px, py), (mx, my), tolerance)[0])
+        deviations.append(Deviation(rid, float(px), float(py), float(mx), float(my), measured.lines[m], ok=ok))
     unexpected: list[Unexpected] = []
     tree = plan.tree if len(plan) else None
     for m, rid in enumerate(measured.ids):
@@ -191,91 +201,3 @@ def compare_as_built(plan: Layout, measured: Measured, *, tolerance: float = DEF
                                "a row for an unplanned reflector needs its measured x and y") for u in bad_blank)
     return AsBuiltCheck(plan=plan, measured=measured, tolerance=float(tolerance), deviations=tuple(deviations),
                         missing=tuple(missing), unexpected=tuple(unexpected))
-
-
-def _kept_calibration_nodes(topo: Topology, check: AsBuiltCheck) -> tuple[str, ...]:
-    """Plan calibration nodes whose every corner spot still holds its reflector within tolerance."""
-    plan = check.plan
-    if not plan.calibration_nodes or not len(plan):
-        return ()
-    spot_xy, _, spot_node, _ = corner_spots(topo)  # the placement rule's corner spots, one source of truth
-    dist, k = plan.tree.query(spot_xy, distance_upper_bound=MERGE_TOL)
-    good = np.ones(len(plan), dtype=bool)
-    bad_ids = set(check.missing) | {d.id for d in check.out_of_tolerance}
-    for rid in bad_ids:
-        good[plan.index[rid]] = False
-    held = np.isfinite(dist)
-    spot_ok = np.zeros(len(spot_xy), dtype=bool)
-    spot_ok[held] = good[k[held]]
-    node_ok = np.ones(len(topo.nodes), dtype=bool)
-    np.logical_and.at(node_ok, spot_node, spot_ok)
-    out = []
-    for nid in plan.calibration_nodes:
-        ni = topo.node_index.get(nid)
-        if ni is not None and node_ok[ni]:
-            out.append(nid)
-    return tuple(out)
-
-
-def as_built_layout(topo: Topology, check: AsBuiltCheck) -> Layout:
-    """The layout as built: measured positions, missing reflectors removed, unexpected ones added.
-
-    Matched reflectors keep their id, road, node and side; unexpected ones get side
-    ``surveyed`` and no road or node. Calibration nodes are those of the plan whose corners
-    all survive within tolerance (see the module notes); start roles follow them.
-    """
-    plan = check.plan
-    dev = {d.id: d for d in check.deviations}
-    ids: list[str] = []
-    xy: list[tuple[float, float]] = []
-    road: list[str | None] = []
-    node: list[str | None] = []
-    side: list[str] = []
-    for k, rid in enumerate(plan.ids):
-        d = dev.get(rid)
-        if d is None:
-            continue
-        ids.append(rid)
-        xy.append((d.x, d.y))
-        road.append(plan.road[k])
-        node.append(plan.node[k])
-        side.append(plan.side[k])
-    for u in check.unexpected:
-        ids.append(u.id)
-        xy.append((u.x, u.y))
-        road.append(None)
-        node.append(None)
-        side.append("surveyed")
-    calib = _kept_calibration_nodes(topo, check)
-    kept = set(calib)
-    lost = [n for n in plan.calibration_nodes if n not in kept]
-    warnings = list(plan.warnings)
-    for nid in lost:
-        ni = topo.node_index.get(nid)
-        tags = set(topo.nodes[ni].tags) & {"charger", "station"} if ni is not None else set()
-        if tags:
-            warnings.append(f"{', '.join(sorted(tags))} node '{nid}' is no longer a calibration node as built: "
-                            "a corner reflector is missing or out of tolerance")
-    return Layout(
-        map_name=plan.map_name,
-        diameter=plan.diameter,
-        height=plan.height,
-        ids=tuple(ids),
-        xy=np.array(xy, dtype=float).reshape(-1, 2),
-        road=tuple(road),
-        node=tuple(node),
-        side=tuple(side),
-        calibration_nodes=calib,
-        start_roles=tuple((n, r) for n, r in plan.start_roles if n in kept),
-        dropped=plan.dropped,
-        warnings=tuple(warnings),
-        map_path=plan.map_path if plan.map_path is not None else topo.source,
-    )
-
-
-def write_as_built_layout(topo: Topology, check: AsBuiltCheck, path: str | os.PathLike[str]) -> Layout:
-    """Write :func:`as_built_layout` atomically with the layout writer; returns the layout."""
-    lay = as_built_layout(topo, check)
-    write_layout(lay, path, origin="as built, from `reflectorcli survey --check` (measured positions); "
-                                   "re-run `reflectorcli check --layout` on it")
-    return lay

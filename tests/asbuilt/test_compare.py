@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from helpers_cli import MAPS, ROOT, run_cli
 
-from reflectorcli.planning.asbuilt import DEFAULT_TOLERANCE_M, as_built_layout, compare_as_built
+from reflectorcli.asbuilt import DEFAULT_TOLERANCE_M, as_built_layout, compare_as_built
 from reflectorcli.io.measured import parse_measured, read_measured
 from reflectorcli.errors import InputError, UsageError
 from reflectorcli.planning.placement import generate_layout
