@@ -66,7 +66,7 @@ def tune_cmd(
         from reflectorcli.studies.tuning import write_gains
 
         from ..errors import UsageError
-        from ..sim import load_mission
+        from ..sim import load_mission, resolve_scheme
 
         check_writable(output, "tuned mission")
         check_writable(log, "run log")
@@ -115,7 +115,8 @@ def tune_cmd(
                     runs_log.finish()
         data = result.to_json()
         data["mission"] = mission.name
-        scheme_set = mission.scheme != "pid"
+        scheme_now = resolve_scheme(mission, None)
+        scheme_set = scheme_now != "pid"
         data["scheme_set"] = scheme_set
         wrote = False
         if output is not None and not result.interrupted:
@@ -128,7 +129,7 @@ def tune_cmd(
 
             out.print(tune_summary(data, mission=mission.name))
             if scheme_set:
-                out.print(f"note: the mission uses the {mission.scheme} scheme; the tuned copy sets control.scheme: pid")
+                out.print(f"note: the mission uses the {scheme_now} scheme; the tuned copy sets control.scheme: pid")
             if wrote:
                 out.print(f"wrote tuned mission {output}")
             if log is not None:

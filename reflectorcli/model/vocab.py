@@ -22,7 +22,7 @@ __all__ = [
     "Side", "SIDES", "PLANNED_SIDES",
     "DropReason", "DROP_REASONS",
     "StartCase", "START_CASES",
-    "Scheme", "SchemeName", "SCHEME_NAMES",
+    "Scheme", "SchemeName", "SCHEME_NAMES", "AUTO_LIMIT_SPACING_M", "scheme_for",
     "ReflectorType", "REFLECTOR_TYPES",
     "ObstacleKind", "OBSTACLE_KINDS",
     "MountKind", "MOUNT_KINDS",
@@ -62,6 +62,21 @@ class Scheme(StrEnum):
     PID = "pid"
     #: heading hold only, no centring
     NONE = "none"
+
+
+#: ``auto`` means the limit scheme on a grid this coarse or coarser, pid on finer grids (metres)
+AUTO_LIMIT_SPACING_M = 1.0
+
+
+def scheme_for(name: SchemeName, spacing_m: float) -> SchemeName:
+    """The scheme ``name`` means on a grid of ``spacing_m``: ``auto`` resolved, the rest as named.
+
+    >>> scheme_for("auto", 1.0), scheme_for("auto", 0.5), scheme_for("none", 0.5)
+    ('limit', 'pid', 'none')
+    """
+    if name == "auto":
+        return "limit" if spacing_m >= AUTO_LIMIT_SPACING_M else "pid"
+    return name
 
 
 #: A reflector's shape: a ``cylinder`` (diameter) or ``flat`` tape (width, facing).

@@ -24,13 +24,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from reflectorcli.geometry.visibility import LidarRule
 from reflectorcli.localize.localizer import Localizer
-from reflectorcli.model.scheme import SCHEME_NAMES
+from reflectorcli.model.vocab import SCHEME_NAMES, SchemeName, scheme_for
 
 from ..errors import UsageError
 from .control import RoadController
@@ -58,9 +58,7 @@ def resolve_scheme(mission: Mission, scheme: str | None) -> str:
     s = scheme if scheme is not None else mission.spec.control.scheme
     if s not in SCHEMES:
         raise UsageError(f"unknown scheme '{s}'", hint=f"use one of {', '.join(SCHEMES)}")
-    if s == "auto":
-        return "limit" if mission.topo.lattice.spacing >= 1.0 else "pid"
-    return s
+    return scheme_for(cast(SchemeName, s), mission.topo.lattice.spacing)
 
 
 
