@@ -30,6 +30,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/lint-imports --no-cache
+	$(BIN)/python -m mypy --strict reflectorcli
 	$(BIN)/python -m pytest -q -n 2
 
 bench: $(STAMP)

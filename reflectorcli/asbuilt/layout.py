@@ -37,6 +37,7 @@ def kept_calibration_nodes(topo: Topology, plan: Layout, bad: Collection[str]) -
         return ()
     spot_xy, _, spot_node, _ = corner_spots(topo)  # the placement rule's corner spots, one source of truth
     dist, k = plan.tree.query(spot_xy, distance_upper_bound=MERGE_TOL)
+    k = np.asarray(k, dtype=np.int64)
     good = np.ones(len(plan), dtype=bool)
     for rid in bad:
         j = plan.index.get(rid)

@@ -75,7 +75,8 @@ def _optional() -> list[Check]:
         import distributed
 
         checks.append(Check("dask.distributed", True,
-                            f"dask {dask.__version__}, distributed {distributed.__version__}: "
+                            f"dask {getattr(dask, '__version__', '?')}, "
+                            f"distributed {getattr(distributed, '__version__', '?')}: "
                             "batch --scheduler tcp://HOST:PORT available", required=False))
     except Exception as exc:
         checks.append(Check("dask.distributed", False,
@@ -118,10 +119,11 @@ def _examples(root: Path | None) -> list[Check]:
                                              f"calibration nodes ({time.perf_counter() - t0:.2f} s)"))
     missions = sorted(missions_dir.glob("*.yaml")) if missions_dir.is_dir() else []
     if missions:
+        load_mission: Any = None
         try:
             from ..sim import load_mission
         except ImportError:
-            load_mission = None
+            pass
         for path in missions:
             if load_mission is None:
                 checks.append(Check(str(path), False, "the simulator (reflectorcli.sim) is not available"))

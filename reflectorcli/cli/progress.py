@@ -21,7 +21,8 @@ __all__ = ["progress_bar", "StageProgress"]
 def _bar(*columns: Any) -> Any:
     from rich.progress import Progress
 
-    return Progress(*columns, console=err.console, transient=True, disable=not err.is_terminal)
+    # err is the lazy console; Progress wants the real one behind it
+    return Progress(*columns, console=getattr(err, "console", err), transient=True, disable=not err.is_terminal)
 
 
 @contextmanager

@@ -907,7 +907,7 @@ def _association(vis: _Vis, segs: _Segs, xy: NDArray[np.float64], ids: Sequence[
     by_refl = np.searchsorted(refl, np.arange(len(xy) + 1))
     tree = cKDTree(xy)
     nn, _ = tree.query(xy, k=2)
-    radius = float(np.min(nn[:, 1])) * 1.5 + 1e-9
+    radius = float(np.min(np.asarray(nn)[:, 1])) * 1.5 + 1e-9
     n_seg = len(segs.length)
     while True:
         pairs = tree.query_pairs(radius, output_type="ndarray")
@@ -992,7 +992,8 @@ def _calibration(topo: "Topology", layout: "Layout", parts: ConvexParts, r_min: 
     if len(xy) and len(corners):
         from scipy.spatial import cKDTree
 
-        dist, near = cKDTree(xy).query(corners)
+        dist, near_any = cKDTree(xy).query(corners)
+        near = np.asarray(near_any, dtype=np.int64)
         found = dist <= tol
     else:
         near = np.zeros(len(corners), dtype=np.int64)
@@ -1065,9 +1066,9 @@ def _calibration_rule(lp: NDArray[np.float64], j: NDArray[np.int64], d: NDArray[
     tree = cKDTree(refl.xy)
     k_near = min(16, len(refl))
     dist, nb = tree.query(lp[rows], k=k_near, distance_upper_bound=float(d[rows].max()) + 1e-6)
-    dist, nb = dist.reshape(len(rows), -1), nb.reshape(len(rows), -1)
+    dist, nb = np.asarray(dist).reshape(len(rows), -1), np.asarray(nb).reshape(len(rows), -1)
     inside = dist <= d[rows, None] + 1e-6
-    full = inside.all(axis=1) & (k_near < len(refl))
+    full = np.asarray(inside.all(axis=1) & (k_near < len(refl)))
     r_i, c_i = np.nonzero(inside & ~full[:, None])
     rr_l, kk_l = [rows[r_i]], [nb[r_i, c_i]]
     for q in np.flatnonzero(full).tolist():

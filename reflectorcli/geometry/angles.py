@@ -8,7 +8,7 @@ True
 from __future__ import annotations
 
 import math
-from typing import TypeVar
+from typing import Any, TypeVar, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -20,10 +20,15 @@ TWO_PI = 2.0 * math.pi
 A = TypeVar("A", float, np.ndarray)
 
 
-def wrap_angle(a: A) -> A:
+@overload
+def wrap_angle(a: float) -> float: ...
+@overload
+def wrap_angle(a: NDArray[Any]) -> NDArray[np.float64]: ...
+def wrap_angle(a: float | NDArray[Any]) -> float | NDArray[np.float64]:
     """``a`` wrapped to ``[-pi, pi)``; a float or a numpy array, elementwise (the same arithmetic
     for both, so scalar and vectorised code agree to the bit)."""
-    return (a + math.pi) % TWO_PI - math.pi
+    out: float | NDArray[np.float64] = (a + math.pi) % TWO_PI - math.pi
+    return out
 
 
 def wrap_angles(a: ArrayLike) -> NDArray[np.float64]:
@@ -32,4 +37,5 @@ def wrap_angles(a: ArrayLike) -> NDArray[np.float64]:
     >>> wrap_angles([0.0, 4.0]).round(6).tolist()
     [0.0, -2.283185]
     """
-    return wrap_angle(np.asarray(a, dtype=float))
+    out: NDArray[np.float64] = wrap_angle(np.asarray(a, dtype=np.float64))
+    return out

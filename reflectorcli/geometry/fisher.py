@@ -45,7 +45,12 @@ def fisher_sums(dx: NDArray[np.float64], dy: NDArray[np.float64], group: NDArray
     fxt = np.bincount(group, -dy * wt, n_groups)
     fyt = np.bincount(group, dx * wt, n_groups)
     ftt = np.bincount(group, None, n_groups) / bearing_std**2
-    return fxx, fxy, fyy, fxt, fyt, ftt
+    return (_f64(fxx), _f64(fxy), _f64(fyy), _f64(fxt), _f64(fyt), _f64(ftt))
+
+
+def _f64(a: Any) -> NDArray[np.float64]:
+    """A weighted ``bincount`` as what it is, float64 (the stubs say intp; no copy is made)."""
+    return np.asarray(a, dtype=np.float64)
 
 
 def std_from_fisher(fxx: NDArray[Any], fxy: NDArray[Any], fyy: NDArray[Any], fxt: NDArray[Any],

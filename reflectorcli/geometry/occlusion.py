@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from reflectorcli.geometry.angles import wrap_angles
 from reflectorcli.geometry.pointrule import NEARER_TOL, angular_spans
-from reflectorcli.geometry.shapes import CYLINDER, F, FLAT, LidarRule, Reflectors
+from reflectorcli.geometry.shapes import CYLINDER, F, FLAT, LidarRule, Reflectors, Vec
 from reflectorcli.geometry.stretches import T_TOL, Stretches, _frame, _half_line_ge0, _quad_ge0, subtract_stretches
 
 __all__ = ["hidden_pieces", "occlude", "sight_shadows"]
@@ -40,7 +40,7 @@ def _rho(refl: Reflectors, idx: NDArray[np.int64], rule: LidarRule, reach: float
     return rho + 1e-6
 
 
-def hidden_pieces(p0: Sequence[float], u: Sequence[float], refl: Reflectors, rule: LidarRule, pieces: Stretches,
+def hidden_pieces(p0: Vec, u: Vec, refl: Reflectors, rule: LidarRule, pieces: Stretches,
                   *, hiders: Any = None, bucket: float = 0.5) -> Stretches:
     """Rule 5 along the line ``P0 + t u``: where a nearer reflector hides ``j`` within its pieces.
 
@@ -53,7 +53,7 @@ def hidden_pieces(p0: Sequence[float], u: Sequence[float], refl: Reflectors, rul
     return Stretches.make(pieces.refl[pid], lo, hi)
 
 
-def _hidden_raw(p0: Sequence[float], u: Sequence[float], refl: Reflectors, rule: LidarRule, pieces: Stretches,
+def _hidden_raw(p0: Vec, u: Vec, refl: Reflectors, rule: LidarRule, pieces: Stretches,
                 hiders: Any = None, bucket: float = 0.5) -> tuple[NDArray[np.int64], F, F]:
     """Hidden intervals ``(piece index, lo, hi)`` of :func:`hidden_pieces`, unsorted."""
     none = (np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
@@ -117,7 +117,7 @@ def occlude(seg_a: F, seg_u: F, seg: NDArray[np.int64], refl_idx: NDArray[np.int
     return np.concatenate(op), np.concatenate(o0), np.concatenate(o1)
 
 
-def _hider_pairs(p0: Sequence[float], u: Sequence[float], refl: Reflectors, rule: LidarRule, pieces: Stretches,
+def _hider_pairs(p0: Vec, u: Vec, refl: Reflectors, rule: LidarRule, pieces: Stretches,
                  hiders: Any, bucket: float) -> tuple[NDArray[np.int64], NDArray[np.int64], F, F, F, F]:
     """(piece, k) pairs with ``k`` in the box around the triangle (piece, Q_j) grown by ``rho``,
     and both in the line's frame (``t_j, h_j, t_k, h_k``).
@@ -348,7 +348,7 @@ def _hidden_closed_near(tj: F, hj: F, rj: F, tk: F, hk: F, rk: F, a: F,
     return p, np.concatenate(los) + tj[p], np.concatenate(his) + tj[p]
 
 
-def _hidden_state(p0: Sequence[float], u: Sequence[float], refl: Reflectors, rule: LidarRule, j: NDArray[np.int64],
+def _hidden_state(p0: Vec, u: Vec, refl: Reflectors, rule: LidarRule, j: NDArray[np.int64],
                   k: NDArray[np.int64], t: F) -> NDArray[np.bool_]:
     """Whether ``k`` hides ``j`` from ``L(t)`` (elementwise), with the point rule's arithmetic."""
     lx = float(p0[0]) + t * float(u[0])
@@ -365,7 +365,7 @@ _FRACS = np.unique(np.concatenate([[0.0, 1.0], 0.5 ** np.arange(1, 9), 1.0 - 0.5
                                    np.linspace(0, 1, 9)]))
 
 
-def _hidden_numeric(p0: Sequence[float], u: Sequence[float], refl: Reflectors, rule: LidarRule, j: NDArray[np.int64],
+def _hidden_numeric(p0: Vec, u: Vec, refl: Reflectors, rule: LidarRule, j: NDArray[np.int64],
                     k: NDArray[np.int64], tj: F, hj: F, tk: F, hk: F, a: F,
                     b: F) -> tuple[NDArray[np.int64], F, F]:
     """The general case (a footprint, a flat reflector): critical points, a refined grid, bisection."""
@@ -444,7 +444,7 @@ def _hidden_numeric(p0: Sequence[float], u: Sequence[float], refl: Reflectors, r
     return np.concatenate(ps), np.concatenate(los), np.concatenate(his)
 
 
-def sight_shadows(p0: Sequence[float], u: Sequence[float], refl: Reflectors, pieces: Stretches,
+def sight_shadows(p0: Vec, u: Vec, refl: Reflectors, pieces: Stretches,
                   obstacles: Sequence[Any]) -> Stretches:
     """Rule 4 along a line: open intervals where an obstacle crosses ``L(t) -> Q_j``, per piece.
 
@@ -495,7 +495,7 @@ def _quad_roots(a2: F, a1: F, a0: F) -> tuple[F, F]:
         return qq / a2, a0 / qq
 
 
-def _ends(p0: Sequence[float], u: Sequence[float], refl: Reflectors,
+def _ends(p0: Vec, u: Vec, refl: Reflectors,
           idx: NDArray[np.int64]) -> list[tuple[F, F]]:
     """End points of flat reflectors in the line's frame (cylinders: their centre, twice)."""
     q = refl.xy[idx]

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectorcli.geometry.angles import TWO_PI, wrap_angles
-from reflectorcli.geometry.shapes import CYLINDER, F, FLAT, LidarRule, Reflectors
+from reflectorcli.geometry.shapes import CYLINDER, F, FLAT, LidarRule, Reflectors, Vec
 
 __all__ = ["NEARER_TOL", "REASONS", "angular_spans", "hidden_mask", "visibility_reasons", "visible"]
 
@@ -128,7 +128,7 @@ def hidden_mask(mid: F, hw: F, d: F, rule: LidarRule, targets: Any = None) -> ND
     return out
 
 
-def visibility_reasons(lidar_xy: Sequence[float], heading: float, refl: Reflectors, rule: LidarRule, *,
+def visibility_reasons(lidar_xy: Vec, heading: float, refl: Reflectors, rule: LidarRule, *,
                        sight: SightArg = None, targets: Any = None) -> NDArray[np.int8]:
     """Why each reflector is or is not visible from ``lidar_xy`` (codes into :data:`REASONS`).
 
@@ -181,7 +181,7 @@ def visibility_reasons(lidar_xy: Sequence[float], heading: float, refl: Reflecto
     return code
 
 
-def visible(lidar_xy: Sequence[float], heading: float, refl: Reflectors, rule: LidarRule, *,
+def visible(lidar_xy: Vec, heading: float, refl: Reflectors, rule: LidarRule, *,
             sight: SightArg = None, targets: Any = None) -> NDArray[np.bool_]:
     """The point rule: a boolean mask, True where the reflector is visible (rules 1-5).
 
@@ -193,4 +193,4 @@ def visible(lidar_xy: Sequence[float], heading: float, refl: Reflectors, rule: L
     >>> np.flatnonzero(visible((0.0, 0.0), 0.0, poles, LidarRule())).tolist()
     [0, 1, 2, 3, 4, 5, 6]
     """
-    return visibility_reasons(lidar_xy, heading, refl, rule, sight=sight, targets=targets) == 0
+    return np.asarray(visibility_reasons(lidar_xy, heading, refl, rule, sight=sight, targets=targets) == 0)

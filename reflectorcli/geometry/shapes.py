@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Union
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +29,17 @@ REFLECTOR_TYPES = {"cylinder": CYLINDER, "flat": FLAT}
 
 
 F = NDArray[np.float64]
+#: a point or direction: ``(x, y)`` as a sequence or an array
+Vec = Union[Sequence[float], NDArray[np.float64]]
+
+
+def _columns(n: int, kind: int, size: Any, facing: Any, max_incidence: Any
+             ) -> tuple[NDArray[np.int8], F, F, F]:
+    """Per-reflector columns from scalars or arrays (broadcast to ``n``)."""
+    def col(v: Any) -> F:
+        return np.broadcast_to(np.asarray(v, dtype=np.float64), (n,)).copy()
+
+    return np.full(n, kind, dtype=np.int8), col(size), col(facing), col(max_incidence)
 
 
 @dataclass(frozen=True, eq=False)
@@ -64,13 +75,13 @@ class Reflectors:
     def cylinders(cls, xy: Any, diameter: Any = 0.08) -> "Reflectors":
         """Cylinders of the given diameter(s) at ``xy``."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        return cls(xy, CYLINDER, diameter, 0.0, math.radians(60.0))
+        return cls(xy, *_columns(len(xy), CYLINDER, diameter, 0.0, math.radians(60.0)))
 
     @classmethod
     def flats(cls, xy: Any, width: Any, facing: Any, max_incidence: Any = math.radians(60.0)) -> "Reflectors":
         """Flat reflectors (tape) of width ``width`` facing ``facing`` (radians) at ``xy``."""
         xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        return cls(xy, FLAT, width, facing, max_incidence)
+        return cls(xy, *_columns(len(xy), FLAT, width, facing, max_incidence))
 
     def __len__(self) -> int:
         return len(self.xy)

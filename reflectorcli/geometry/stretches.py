@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from reflectorcli.geometry.shapes import CYLINDER, F, LidarRule, Reflectors
+from reflectorcli.geometry.shapes import CYLINDER, F, LidarRule, Reflectors, Vec
 from reflectorcli.geometry.sweep import subtract_intervals
 
 __all__ = ["T_TOL", "Stretches", "candidate_stretches", "subtract_stretches"]
@@ -54,7 +54,7 @@ class Stretches:
 
     def length(self, n: int) -> F:
         """Total length per reflector ``0 .. n-1``."""
-        return np.bincount(self.refl, self.t1 - self.t0, minlength=n)
+        return np.asarray(np.bincount(self.refl, self.t1 - self.t0, minlength=n), dtype=np.float64)
 
     def contains(self, j: Any, t: Any) -> NDArray[np.bool_]:
         """Whether ``t`` lies in a stretch of reflector ``j`` (elementwise over queries)."""
@@ -69,7 +69,7 @@ class Stretches:
         return out
 
 
-def _frame(p0: Sequence[float], u: Sequence[float], xy: F) -> tuple[F, F]:
+def _frame(p0: Vec, u: Vec, xy: F) -> tuple[F, F]:
     """Reflectors in the line's frame: foot-point parameter ``t`` and lateral offset (left +)."""
     ux, uy = float(u[0]), float(u[1])
     rx = xy[:, 0] - float(p0[0])
@@ -117,7 +117,7 @@ def _quad_ge0(a2: F, a1: F, a0: F) -> tuple[F, F, F, F]:
     return l1, h1, l2, h2
 
 
-def candidate_stretches(p0: Sequence[float], u: Sequence[float], t_lo: float, t_hi: float, refl: Reflectors,
+def candidate_stretches(p0: Vec, u: Vec, t_lo: float, t_hi: float, refl: Reflectors,
                         rule: LidarRule, heading: int | None = None,
                         idx: Any = None) -> Stretches:
     """Rules 1-3 (and 2 when ``heading`` is +1 or -1: the lidar faces ``heading * u``) along the

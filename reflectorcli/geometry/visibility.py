@@ -69,6 +69,7 @@ import numpy as np
 from reflectorcli.geometry.angles import TWO_PI as _TWO_PI
 from reflectorcli.geometry.angles import wrap_angles as _wrap
 from reflectorcli.geometry.shapes import (  # noqa: F401
+    Vec,
     CYLINDER,
     F,
     FLAT,
@@ -154,7 +155,7 @@ __all__ = [
 ]
 
 
-def visible_stretches(p0: Sequence[float], u: Sequence[float], length: float, refl: Reflectors, rule: LidarRule, *,
+def visible_stretches(p0: Vec, u: Vec, length: float, refl: Reflectors, rule: LidarRule, *,
                       heading: int | None = None, shadows: Stretches | None = None, obstacles: Sequence[Any] = (),
                       idx: Any = None) -> Stretches:
     """Where each reflector is visible from the lidar at ``P0 + t u``, ``t`` in ``[0, length]``.
@@ -169,8 +170,8 @@ def visible_stretches(p0: Sequence[float], u: Sequence[float], length: float, re
     >>> [(round(a, 3), round(b, 3)) for a, b in s.of(20)]
     [(13.27, 20.0)]
     """
-    u = np.asarray(u, dtype=float)
-    u = u / float(np.hypot(u[0], u[1]))
+    ua = np.asarray(u, dtype=float)
+    u = ua / float(np.hypot(ua[0], ua[1]))
     cand = candidate_stretches(p0, u, 0.0, float(length), refl, rule, heading, idx)
     if shadows is None and len(obstacles):
         shadows = sight_shadows(p0, u, refl, cand, obstacles)

@@ -31,7 +31,7 @@ class BruteStretch:
 
     @property
     def seen(self) -> NDArray[np.bool_]:
-        return self.code == 0
+        return np.asarray(self.code == 0)
 
 
 def _shapely_sight(obstacles: Sequence[Any]) -> Any:
@@ -46,7 +46,7 @@ def _shapely_sight(obstacles: Sequence[Any]) -> Any:
         li, pi = tree.query(lines, predicate="intersects")
         blocked = np.zeros(len(q), dtype=bool)
         if len(li):
-            hit = ~shapely.touches(lines[li], geoms[pi])
+            hit = ~shapely.touches(np.asarray(lines)[li], geoms[pi])
             blocked[li[hit]] = True
         return ~blocked
 
@@ -69,7 +69,7 @@ def brute_stretches(p0: Sequence[float], u: Sequence[float], length: float, refl
     for i, t in enumerate(ts):
         lp = np.asarray(p0, dtype=float) + t * ua
         codes[i] = visibility_reasons(lp, psi, refl, use, sight=sight)
-    return BruteStretch(ts, codes)
+    return BruteStretch(np.asarray(ts, dtype=np.float64), codes)
 
 
 def disagreements(exact: Stretches, brute: BruteStretch, tol: float = 1e-6) -> list[tuple[int, float, bool]]:

@@ -202,7 +202,7 @@ def _write(path: Path, s: BagStreams, *, ros1: bool, storage: str, progress: Any
         from rosbags.rosbag1 import Writer as W1
 
         with W1(path) as w1:
-            conns = {tp: w1.add_connection(tp, mt, typestore=ts, **({"latching": 1} if tp == "/tf_static" else {}))
+            conns = {tp: w1.add_connection(tp, mt, typestore=ts, latching=1 if tp == "/tf_static" else None)
                      for tp, mt in types.items()}
             w1.write(conns["/tf_static"], _ns(t0), ser(static, TFM.__msgtype__))
             for k, (t, _o, tp, m) in enumerate(msgs):

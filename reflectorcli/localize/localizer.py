@@ -308,7 +308,7 @@ class Localizer:
         self.tree = cKDTree(xy) if len(xy) else None
         if len(xy) >= 2:
             d, _ = self.tree.query(xy, k=2)  # type: ignore[union-attr]
-            self.spacing = float(np.median(d[:, 1]))
+            self.spacing = float(np.median(np.asarray(d)[:, 1]))
         else:
             self.spacing = 1.0
         self.position_gate = (0.3 * self.spacing if prior_position_gate_m is None

@@ -98,9 +98,10 @@ def _numbers(a: NDArray[np.float64], digits: int | None) -> list[Any]:
     else:
         values = [round(v, digits) + 0.0 for v in a.tolist()]
     m = np.abs(np.array(values))
+    out: list[Any] = list(values)
     for i in np.flatnonzero((m > 0) & ((m < 1e-4) | (m >= 1e16)) & np.isfinite(m)).tolist():
-        values[i] = msgspec.Raw(repr(values[i]).encode())
-    return values
+        out[i] = msgspec.Raw(repr(values[i]).encode())
+    return out
 
 
 def locate_json(batches: Sequence[FixBatch], ids_of: Any) -> str:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -55,7 +56,7 @@ def _wrap(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def adjust(poses0: NDArray[np.float64], odom: NDArray[np.float64], lm0: NDArray[np.float64],
-           planned: NDArray[np.float64], plan_xy: NDArray[np.float64], scan: NDArray[np.int64],
+           planned: NDArray[np.bool_], plan_xy: NDArray[np.float64], scan: NDArray[np.int64],
            landmark: NDArray[np.int64], ranges: NDArray[np.float64], bearings: NDArray[np.float64], *,
            range_std: float, bearing_std: float, odom_trans_std: float = 0.01, odom_rot_std: float = 0.005,
            odom_rel: float = 0.02, loss_scale: float = 1.5) -> Adjusted:
@@ -122,8 +123,8 @@ def adjust(poses0: NDArray[np.float64], odom: NDArray[np.float64], lm0: NDArray[
     res = fun(x)
     ro = res[: 2 * n_obs]
     # landmark covariance from the information matrix with the gauge conditions as hard rows
-    J = sol.jac
-    H = (J.T @ J).toarray() if hasattr(J, "toarray") else J.T @ J
+    J: Any = sol.jac  # sparse or dense, by the solver's choice
+    H: NDArray[np.float64] = np.asarray((J.T @ J).toarray() if hasattr(J, "toarray") else J.T @ J)
     G = np.zeros((3, 3 * P + 2 * L))
     npl = len(pl)
     G[0, 3 * P + 2 * pl] = 1.0 / npl

@@ -80,7 +80,9 @@ class MappingResult:
 
     def to_json_dict(self) -> dict[str, Any]:
         """CONTRACT.md's ``map-reflectors --json`` (estimated reflectors), plus extras."""
-        r6 = lambda v: round(float(v), 6)  # noqa: E731
+        def r6(v: Any) -> float:
+            return round(float(v), 6)
+
         refl = []
         for k in np.flatnonzero(self.estimated):
             dx, dy = self.deviation[k]

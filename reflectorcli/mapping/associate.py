@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -99,7 +100,7 @@ def track_and_associate(times: NDArray[np.float64],
         if len(r):
             px = pose[0] + r * np.cos(pose[2] + b)
             py = pose[1] + r * np.sin(pose[2] + b)
-            d, idx = tree.query(np.column_stack([px, py]))
+            d, idx = _nearest(tree, np.column_stack([px, py]))
             idx = np.where(d <= gate, idx, -1)
             # one detection per planned reflector and scan: the nearest
             for ref in np.unique(idx[idx >= 0]):
@@ -115,10 +116,18 @@ def track_and_associate(times: NDArray[np.float64],
             free.append(np.column_stack([px[keep], py[keep]]))
         if progress is not None and k % 50 == 0:
             progress(k / max(n, 1))
-    cat = (lambda parts, dt, w: np.concatenate(parts) if parts else np.zeros((0,) if w == 1 else (0, w), dtype=dt))
+    def cat(parts: list[Any], dt: Any, w: int) -> Any:
+        return np.concatenate(parts) if parts else np.zeros((0,) if w == 1 else (0, w), dtype=dt)
+
     return Observations(np.array(t_used), np.array(poses).reshape(-1, 3), np.array(odoms).reshape(-1, 3),
                         cat(scan, np.int64, 1), cat(lm, np.int64, 1), cat(rr, float, 1), cat(bb, float, 1),
                         cat(free, float, 2), fixed, cat(hh, np.int64, 1))
+
+
+def _nearest(tree: cKDTree, pts: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Distance to and index of each point's nearest tree point, as arrays."""
+    d, idx = tree.query(pts)
+    return np.asarray(d, dtype=np.float64), np.asarray(idx, dtype=np.int64)
 
 
 def refine_pose(prior: NDArray[np.float64], r: NDArray[np.float64], b: NDArray[np.float64],
@@ -134,7 +143,7 @@ def refine_pose(prior: NDArray[np.float64], r: NDArray[np.float64], b: NDArray[n
     for it in range(iterations):
         a = pose[2] + b
         px, py = pose[0] + r * np.cos(a), pose[1] + r * np.sin(a)
-        d, idx = tree.query(np.column_stack([px, py]))
+        d, idx = _nearest(tree, np.column_stack([px, py]))
         ok = d <= (gate if it == 0 else max(0.05, 4 * float(np.median(d[d <= gate])) if (d <= gate).any() else gate))
         if np.count_nonzero(ok) < 3:
             return np.asarray(prior, dtype=float), 0
@@ -162,7 +171,7 @@ def cluster_unexpected(points: NDArray[np.float64], scans: NDArray[np.int64], *,
     if not len(points):
         return np.zeros((0, 2)), label
     tree = cKDTree(points)
-    counts = np.array([len(x) for x in tree.query_ball_point(points, radius)])
+    counts = np.array([len(x) for x in np.asarray(tree.query_ball_point(points, radius), dtype=object)])
     centres: list[NDArray[np.float64]] = []
     for i in np.argsort(-counts, kind="stable"):
         if label[i] >= 0:

@@ -306,10 +306,10 @@ def load_layout(path: str | os.PathLike[str]) -> Layout:
 def _layout_from_spec(spec: LayoutFile | _LayoutDoc, file: str) -> Layout:
     seen: dict[str, int] = {}
     dups: list[tuple[int, str]] = []
-    for k, r in enumerate(spec.reflectors):
-        if r.id in seen:
-            dups.append((k, r.id))
-        seen.setdefault(r.id, k)
+    for k, rid in enumerate([r.id for r in spec.reflectors]):
+        if rid in seen:
+            dups.append((k, rid))
+        seen.setdefault(rid, k)
     if dups:
         marked = load_marked(file, what="layout file", example_key="kind")
         raise InputError(marked.issue(("reflectors", k, "id"), f"duplicate reflector id '{rid}'",

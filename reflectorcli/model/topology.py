@@ -297,7 +297,7 @@ class Topology:
 
         Raises ``KeyError`` for an unknown node and ``ValueError`` when no road connects them.
         """
-        from scipy.sparse import coo_matrix
+        from scipy.sparse import coo_array
         from scipy.sparse.csgraph import dijkstra
 
         a, b = self.node_index[start], self.node_index[goal]
@@ -305,12 +305,13 @@ class Topology:
             return [self.nodes[a].id]
         n = len(self.nodes)
         e = self.edges
-        graph = coo_matrix(
+        graph = coo_array(
             (np.concatenate([self.edge_length, self.edge_length]),
              (np.concatenate([e[:, 0], e[:, 1]]), np.concatenate([e[:, 1], e[:, 0]]))),
             shape=(n, n),
         ).tocsr()
-        dist, pred = dijkstra(graph, indices=a, return_predecessors=True)
+        dists, preds = dijkstra(graph, directed=True, indices=[a], return_predecessors=True)
+        dist, pred = dists[0], preds[0]
         if not np.isfinite(dist[b]):
             raise ValueError(f"no road connects {start} and {goal}")
         path = [b]
@@ -551,13 +552,13 @@ def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> T
                                        f"already used by {_where(marked, seen_node_ids[ns.id])}"))
             continue
         seen_node_ids[ns.id] = (*loc_n, "id")
-        ij = lattice.index(*ns.at)
-        if ij is None:
+        at_ij = lattice.index(*ns.at)
+        if at_ij is None:
             issues.append(marked.issue((*loc_n, "at"),
                                        f"node '{ns.id}' at {_fmt_pt(ns.at)} is not on the lattice",
                                        f"nearest lattice point is {_fmt_pt(lattice.nearest(*ns.at))}"))
             continue
-        if ij not in node_roads:
+        if at_ij not in node_roads:
             if not roads_complete:
                 continue  # the road it is on may be one of the invalid ones
             near = _nearest_road_node(node_order, lattice, ns.at)
@@ -565,18 +566,18 @@ def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> T
                                        f"node '{ns.id}' at {_fmt_pt(ns.at)} is not on any road",
                                        f"nearest road node is {_fmt_pt(near)}" if near else None))
             continue
-        if ij in names:
+        if at_ij in names:
             issues.append(marked.issue((*loc_n, "at"),
-                                       f"node '{ns.id}' is at the same point as node '{names[ij][0]}'",
+                                       f"node '{ns.id}' is at the same point as node '{names[at_ij][0]}'",
                                        "a lattice point has one name"))
             continue
-        auto = node_id(*lattice.point(*ij))
+        auto = node_id(*lattice.point(*at_ij))
         if ns.id.startswith("n_") and ns.id != auto:
             issues.append(marked.issue((*loc_n, "id"),
                                        f"'{ns.id}' looks like the id of another lattice point",
                                        "names starting with 'n_' are reserved for unnamed nodes"))
             continue
-        names[ij] = (ns.id, tuple(ns.tags))
+        names[at_ij] = (ns.id, tuple(ns.tags))
 
     # --- obstacles
     obstacles: list[Obstacle] = []
@@ -719,7 +720,7 @@ def _check_road_points(rs: RoadSpec, loc: tuple[str | int, ...], lattice: Lattic
 
 def _unique_ids(items: Sequence[Any], where: str | tuple[str, ...], what: str, marked: Marked,
                 issues: list[Issue]) -> None:
-    base = (where,) if isinstance(where, str) else where
+    base: tuple[str | int, ...] = (where,) if isinstance(where, str) else where
     seen: dict[str, int] = {}
     for k, item in enumerate(items):
         if item is None:

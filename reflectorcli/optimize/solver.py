@@ -228,7 +228,7 @@ def candidates_of(topo: Topology) -> Candidates:
         p = shapely.Point(sp.x, sp.y)
         if corr is not None and corr.contains(p) and not corr.boundary.intersects(p):
             continue  # inside a road: a reflector there would stand in the AGV's way
-        if obst is not None and obst.contains(p) and not obst.boundary.intersects(p):
+        if obst is not None and shapely.contains(obst, p) and not shapely.intersects(shapely.boundary(obst), p):
             continue  # inside the solid: no sight line reaches it
         ids.append(sp.id)
         xy.append((sp.x, sp.y))
@@ -247,7 +247,8 @@ def candidates_of(topo: Topology) -> Candidates:
         if ctree is None:
             d, k = math.inf, 0
         else:
-            d, k = ctree.query((kx, ky))
+            qd, qk = ctree.query((kx, ky))
+            d, k = float(qd), int(qk)
         if d > MERGE_TOL:
             msg = f"keep spot [{fmt_num(kx)}, {fmt_num(ky)}] is not a candidate spot"
             hint = None
@@ -257,7 +258,7 @@ def candidates_of(topo: Topology) -> Candidates:
             if marked is not None:
                 issues.append(marked.issue(("keep", ki), msg, hint))
             else:
-                issues.append(Issue(topo.source, None, f"keep[{ki}]", msg, hint))
+                issues.append(Issue(topo.source, 1, f"keep[{ki}]", msg, hint))
             continue
         forced[int(k)] = True
     if issues:
@@ -267,8 +268,8 @@ def candidates_of(topo: Topology) -> Candidates:
     tagged = np.array([bool({"charger", "station"} & set(n.tags)) for n in topo.nodes], dtype=bool)
     if ctree is not None and tagged.any():
         sel = tagged[spot_node]
-        d, k = ctree.query(spot_xy[sel])
-        forced[k[d <= MERGE_TOL]] = True
+        sd, sk = ctree.query(spot_xy[sel])
+        forced[np.asarray(sk)[np.asarray(sd) <= MERGE_TOL]] = True
     return Candidates(tuple(ids), cxy, tuple(road), tuple(node), tuple(side), shapes, forced, tuple(source), paper,
                       spot_xy, spot_node.astype(np.int64), dict(topo.node_index))
 
@@ -385,7 +386,7 @@ def _hidden_pairs(ch: _Channel, s: F, samp: I64, cand: I64, shapes: Reflectors, 
     ok = i >= 0
     ic = np.maximum(i, 0)
     out = ok & (hr[ic] == cand) & (run[ic] >= q)
-    return out
+    return np.asarray(out)
 
 
 # ----------------------------------------------------------------------------- the cover
@@ -459,13 +460,12 @@ def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np
         nc = len(conflicts)
         b = csr_matrix((np.ones(2 * nc), conflicts.reshape(-1), np.arange(0, 2 * nc + 1, 2)), shape=(nc, n))
         constraints.append(LinearConstraint(b, -np.inf, 1.0))
-    opts: dict[str, Any] = {"disp": False, "presolve": True}
-    if time_limit is not None:
-        opts["time_limit"] = max(float(time_limit), 0.5)
     ub = usable.astype(float)
     lo = (forced & usable).astype(float)
-    res = milp(np.ones(n), integrality=np.ones(n) if integral else np.zeros(n), bounds=Bounds(lo, ub),
-               constraints=constraints, options=opts)
+    res = milp(np.ones(n), integrality=np.full(n, 1 if integral else 0, dtype=np.int64), bounds=Bounds(lo, ub),
+               constraints=constraints,
+               options=({"disp": False, "presolve": True} if time_limit is None
+                        else {"disp": False, "presolve": True, "time_limit": max(float(time_limit), 0.5)}))
     x = None
     if res.x is not None:
         x = res.x > 0.5 if integral else None

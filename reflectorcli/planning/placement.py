@@ -134,6 +134,12 @@ def _obstacle_hits(topo: Topology, pts: NDArray[np.float64]) -> NDArray[np.int64
     return out
 
 
+def _nearest(tree: cKDTree, x: float, y: float) -> tuple[float, int]:
+    """Distance to and index of the tree point nearest ``(x, y)``."""
+    d, k = tree.query((x, y))
+    return float(d), int(k)
+
+
 def generate_layout(topo: Topology) -> Layout:
     """Apply the placement rule of CONTRACT.md to ``topo``.
 
@@ -161,14 +167,14 @@ def generate_layout(topo: Topology) -> Layout:
     issues: list[Issue] = []
     tree = cKDTree(pts)
     for oi, (ox, oy) in enumerate(topo.reflectors.omit):
-        dist, k = tree.query((ox, oy))
+        dist, ko = _nearest(tree, ox, oy)
         if dist > MERGE_TOL:
-            near = pts[k]
+            near = pts[ko]
             issues.append(_issue(topo, ("reflectors", "omit", oi),
                                  f"[{fmt_num(ox)}, {fmt_num(oy)}] is not a planned reflector spot",
                                  f"nearest planned spot is [{fmt_num(near[0])}, {fmt_num(near[1])}]"))
-        elif reason[k] < 0:
-            reason[k] = 2
+        elif reason[ko] < 0:
+            reason[ko] = 2
 
     placed = reason < 0
     rep_pos = np.full(len(spot_xy), -1, dtype=np.int64)
@@ -193,9 +199,9 @@ def generate_layout(topo: Topology) -> Layout:
         for ei, (eid, ex, ey) in enumerate(topo.reflectors.extra):
             loc = ("reflectors", "extra", ei)
             if placed_tree is not None:
-                dist, k = placed_tree.query((ex, ey))
+                dist, ke = _nearest(placed_tree, ex, ey)
                 if dist <= MERGE_TOL:
-                    issues.append(_issue(topo, (*loc, "at"), f"extra reflector '{eid}' is on planned reflector {ids[k]}",
+                    issues.append(_issue(topo, (*loc, "at"), f"extra reflector '{eid}' is on planned reflector {ids[ke]}",
                                          "remove it, or list the planned spot in 'omit' and move this one"))
                     continue
             if ex_corr[ei] >= 0:

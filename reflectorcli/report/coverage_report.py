@@ -217,7 +217,7 @@ def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", pat
     ax.add_collection(lc)
     ax.add_line(Line2D([], [], color=cmap(norm(NEED_AHEAD + 2)), lw=2.0,
                        label="road colour: reflectors visible ahead,\neach direction on its right-hand side"))
-    from mpl_toolkits.axes_grid1 import make_axes_locatable
+    from mpl_toolkits.axes_grid1 import make_axes_locatable  # type: ignore[import-untyped]
 
     # below the map (a fixed distance in inches, clear of the x label), so it never collides with
     # the legend on the right

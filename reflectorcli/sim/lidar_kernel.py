@@ -411,6 +411,7 @@ def kernels_cached() -> bool:
     try:
         import os
 
-        return bool(os.path.exists(scan_rule._cache._cache_file._index_path))
+        # numba's dispatcher keeps its on-disk cache private (and untyped)
+        return bool(os.path.exists(scan_rule._cache._cache_file._index_path))  # type: ignore[attr-defined]
     except Exception:  # noqa: BLE001 - numba's internals may move; the hint is not worth an error
         return True

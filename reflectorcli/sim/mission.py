@@ -171,7 +171,7 @@ class Mission:
             out = np.zeros(0, dtype=np.int64)
         else:
             d, k = self.layout.tree.query(spots)
-            out = np.unique(k[d <= MERGE_TOL]).astype(np.int64)
+            out = np.unique(np.asarray(k)[np.asarray(d) <= MERGE_TOL]).astype(np.int64)
         known[node_id] = out
         return out
 
@@ -443,8 +443,8 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
                       world_layout=world_layout, world_obstacles=world_obst)
     steps = time_limit(mission) / spec.sim.dt_s
     if steps > MAX_STEPS:
-        loc = ("sim", "max_time_s") if spec.sim.max_time_s is not None else ("sim", "dt_s")
-        raise InputError([marked.issue(loc, f"the simulation would take {steps:,.0f} steps, more than "
+        sim_loc = ("sim", "max_time_s") if spec.sim.max_time_s is not None else ("sim", "dt_s")
+        raise InputError([marked.issue(sim_loc, f"the simulation would take {steps:,.0f} steps, more than "
                                        f"{MAX_STEPS:,}", "shorten the mission, raise dt_s or lower max_time_s")])
     return mission
 
@@ -458,8 +458,8 @@ def time_limit(mission: Mission) -> float:
     turns = sum(len(leg.straights) for leg in mission.legs)
     turn_time = math.pi / math.radians(v.turn_rate_deg_s) + 2.0
     calib = mission.spec.localization.calibration_scans / mission.topo.lidar.rate_hz
-    return 2.0 * mission.route_length / v.slow_speed_mps + turns * (turn_time + 2 * v.speed_mps / v.accel_mps2) \
-        + calib + 30.0
+    return float(2.0 * mission.route_length / v.slow_speed_mps + turns * (turn_time + 2 * v.speed_mps / v.accel_mps2)
+                 + calib + 30.0)
 
 
 def _node_hint(name: str, topo: Topology, layout: Layout | None) -> str:

@@ -23,14 +23,15 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 
 from reflectorcli.geometry.visibility import LidarRule
 from reflectorcli.localize.localizer import Localizer
-from reflectorcli.model.vocab import SCHEME_NAMES, SchemeName, scheme_for
+from reflectorcli.model.vocab import SCHEME_NAMES, scheme_for
 
 from ..errors import UsageError
 from .control import RoadController
@@ -58,7 +59,7 @@ def resolve_scheme(mission: Mission, scheme: str | None) -> str:
     s = scheme if scheme is not None else mission.spec.control.scheme
     if s not in SCHEMES:
         raise UsageError(f"unknown scheme '{s}'", hint=f"use one of {', '.join(SCHEMES)}")
-    return scheme_for(cast(SchemeName, s), mission.topo.lattice.spacing)
+    return scheme_for(s, mission.topo.lattice.spacing)
 
 
 
@@ -78,10 +79,14 @@ def sim_parts(mission: Mission, seed: int | None = None) -> _Parts:
     spec = mission.spec
     topo = mission.topo
     lid = topo.lidar
-    zones = [Zone(z.id, *z.rect, rate=z.false_per_scan * spec.disturbance.sunlight_scale) for z in topo.interference]
-    zones += [Zone(z.id, *z.rect, rate=z.false_per_scan * spec.disturbance.sunlight_scale)
+    def zone(zid: str, rect: Sequence[float], rate: float = 0.0) -> Zone:
+        x0, y0, x1, y1 = rect
+        return Zone(zid, x0, y0, x1, y1, rate=rate)
+
+    zones = [zone(z.id, z.rect, z.false_per_scan * spec.disturbance.sunlight_scale) for z in topo.interference]
+    zones += [zone(z.id, z.rect, z.false_per_scan * spec.disturbance.sunlight_scale)
               for z in spec.disturbance.interference]
-    outages = [Zone(z.id, *z.rect) for z in spec.disturbance.lidar_outages]
+    outages = [zone(z.id, z.rect) for z in spec.disturbance.lidar_outages]
     cache = mission.cache
     world = mission_world(mission, seed)
     ls = spec.localization

@@ -198,7 +198,7 @@ def segments_blocked(px: NDArray[np.float64], py: NDArray[np.float64], qx: NDArr
     leave = np.where(denom > 1e-15, t, np.inf).min(axis=1)
     t0 = np.maximum(enter, 0.0)
     t1 = np.minimum(leave, 1.0)
-    return (~outside) & (t1 - t0 > _EPS_T) & (enter < 1.0 - _EPS_T) & (leave > _EPS_T)
+    return np.asarray((~outside) & (t1 - t0 > _EPS_T) & (enter < 1.0 - _EPS_T) & (leave > _EPS_T))
 
 
 def rects_blocked(px: float, py: float, qx: NDArray[np.float64], qy: NDArray[np.float64],
@@ -423,10 +423,10 @@ class Lidar:
             for k, (ax, ay) in enumerate(corners):
                 from_corner[k, gi] = segments_blocked(np.full(m, ax), np.full(m, ay), qx[gi], qy[gi], planes)
         # hidden from all four corners by one convex piece -> hidden from the whole cell
-        hidden_all = from_corner.all(axis=0)
+        hidden_all = np.asarray(from_corner.all(axis=0))
         # a piece that cuts no corner ray, does not overlap the cell and has no vertex inside
         # the hull of the cell and the reflector cannot cut any ray: the pair is clear
-        clear = ~from_corner.any(axis=0)
+        clear = np.asarray(~from_corner.any(axis=0))
         if clear.any():
             ci = np.flatnonzero(clear)
             lo, hi = self.piece_lo[pk[ci]], self.piece_hi[pk[ci]]
@@ -476,13 +476,13 @@ class Lidar:
         else:
             c = self.cell
             key = (math.floor(x / c), math.floor(y / c))
-            cell = self._cells.get(key)
-            if cell is None:
-                cell = self._cells[key] = self._cell(*key)
+            known = self._cells.get(key)
+            if known is None:
+                known = self._cells[key] = self._cell(*key)
+            cell = known
             s = self.sub
-            pr = cell.occ.get((math.floor(x / s), math.floor(y / s)))
-            if pr is None:
-                pr = self._pairs(cell, x, y)
+            occ = cell.occ.get((math.floor(x / s), math.floor(y / s)))
+            pr = self._pairs(cell, x, y) if occ is None else occ
         rule = self.rule
         nc = len(cell.xs)
         if len(self._src_buf) < nc + self._false_cap:
@@ -557,7 +557,7 @@ def _vertices_in_fan(verts: NDArray[np.float64], qx: NDArray[np.float64], qy: ND
         a, b = corners[i], corners[(i + 1) % 4]
         tri = (X[..., 0], X[..., 1], a[0], a[1], b[0], b[1])
         inside |= _in_triangle(vx, vy, *tri)
-    return inside.any(axis=1)
+    return np.asarray(inside.any(axis=1))
 
 
 def _in_triangle(px: NDArray[np.float64], py: NDArray[np.float64], ax: Any, ay: Any, bx: float, by: float,
@@ -567,4 +567,4 @@ def _in_triangle(px: NDArray[np.float64], py: NDArray[np.float64], ax: Any, ay: 
     d3 = (px - ax) * (cy - ay) - (cx - ax) * (py - ay)
     neg = (d1 < -1e-12) | (d2 < -1e-12) | (d3 < -1e-12)
     pos = (d1 > 1e-12) | (d2 > 1e-12) | (d3 > 1e-12)
-    return ~(neg & pos)
+    return np.asarray(~(neg & pos))

@@ -322,7 +322,7 @@ class DaskExecutor:
                              hint="start one with 'dask scheduler' and 'dask worker ADDRESS', or drop --scheduler") from None
         self.address = address
         try:  # a scheduler without workers would take the runs and never run them
-            self._client.wait_for_workers(1, timeout=timeout_s)  # type: ignore[no-untyped-call]
+            self._client.wait_for_workers(1, timeout=timeout_s)
         except (TimeoutError, OSError):
             self._client.close()  # type: ignore[no-untyped-call]
             raise UsageError(f"the Dask scheduler at {address} has no workers",

@@ -479,7 +479,7 @@ def gains_yaml(text: str, gains: Gains, *, scheme: str | None = None,
     """
     import io
 
-    from ruamel.yaml import YAMLError
+    from ruamel.yaml.error import YAMLError
     from ruamel.yaml.comments import CommentedMap
     from ruamel.yaml.util import load_yaml_guess_indent
 

@@ -25,8 +25,12 @@ import io
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import TYPE_CHECKING
 
 from reflectorcli.survey.plan import SurveyPlan
+
+if TYPE_CHECKING:
+    import ezdxf.document
 
 __all__ = ["DXF_LAYERS", "XDATA_APPID", "survey_dxf"]
 

@@ -97,10 +97,11 @@ def imk_codes(plan: SurveyPlan) -> tuple[NDArray[np.int64], NDArray[np.int64], N
     rp = getattr(plan.topo, "reflectors", None)
     default_flat = rp is not None and getattr(rp, "type", "cylinder") == "flat"
     flat = np.full(n, default_flat, dtype=bool)
-    default_size = float(rp.width) if default_flat and rp.width is not None else float(plan.layout.diameter)
+    default_size = (float(rp.width) if rp is not None and default_flat and rp.width is not None
+                    else float(plan.layout.diameter))
     size = np.full(n, default_size)
     shape = getattr(rp, "extra_shape", ()) if rp is not None else ()
-    if shape:
+    if shape and rp is not None:
         row_of = {rid: k for k, rid in enumerate(plan.ids)}
         for (eid, _, _), (kind, sz, _) in zip(rp.extra, shape):
             k = row_of.get(eid)

@@ -245,7 +245,7 @@ def _assign_roads(topo: Topology, layout: Layout) -> NDArray[np.int64]:
     lost = np.flatnonzero(out < 0)
     if len(lost):
         lines = np.array([r.line for r in topo.roads], dtype=object)
-        pts = shapely.points(layout.xy[lost])
+        pts = np.asarray(shapely.points(layout.xy[lost]))
         for chunk in range(0, len(lost), 4096):
             sl = slice(chunk, chunk + 4096)
             dist = shapely.distance(pts[sl][:, None], lines[None, :])
@@ -394,7 +394,7 @@ def _ties(topo: Topology, xy: NDArray[np.float64], refs: tuple[RefPoint, ...],
             tree = cKDTree(xy)
         kk = min(k, n)
         d, e = tree.query(xy[need], k=kk, distance_upper_bound=reach)
-        d, e = d.reshape(len(need), kk), e.reshape(len(need), kk)
+        d, e = np.asarray(d).reshape(len(need), kk), np.asarray(e).reshape(len(need), kk)
         rows = np.repeat(need, kk)
         d, e = d.ravel(), e.ravel()
         ok = (e < n) & (e < rows)

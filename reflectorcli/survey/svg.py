@@ -240,12 +240,12 @@ def svg_drawing(plan: SurveyPlan, *, window: tuple[float, float, float, float] |
                 rp = plan.tie_point(row, j)
                 if rp is None:
                     continue
-                seg = _clip(x, y, rp.x, rp.y, box)
-                if seg is not None:  # the reflector is inside the window, so only the far end is cut
+                tie = _clip(x, y, rp.x, rp.y, box)
+                if tie is not None:  # the reflector is inside the window, so only the far end is cut
                     # a tie to a mounted reflector is dashed and names it with its sequence number
                     cls, extra = ("dim dim-refl", f' data-seq="{rp.seq}"') if rp.kind == "reflector" else ("dim", "")
-                    parts.append(f'<line class="{cls}" x1="{_m(seg[0])}" y1="{_m(seg[1])}" x2="{_m(seg[2])}" '
-                                 f'y2="{_m(seg[3])}" data-ref={quoteattr(rp.id)}{extra}/>')
+                    parts.append(f'<line class="{cls}" x1="{_m(tie[0])}" y1="{_m(tie[1])}" x2="{_m(tie[2])}" '
+                                 f'y2="{_m(tie[3])}" data-ref={quoteattr(rp.id)}{extra}/>')
         parts.append("</g>")
 
     omitted = [d for d in plan.layout.dropped if d.reason == "omit"]
