@@ -65,7 +65,7 @@ def build_as_built(topo: Topology, plan: Layout, found: Mapping[str, tuple[float
     xy: list[tuple[float, float]] = []
     road: list[str | None] = []
     node: list[str | None] = []
-    side: list[str] = []
+    side: list[Side] = []
     for k, rid in enumerate(plan.ids):
         at = found.get(rid)
         if at is None:

@@ -68,6 +68,7 @@ from numpy.typing import NDArray
 from reflectorcli.geometry.fisher import std_from_fisher
 from reflectorcli.geometry.sight import ConvexParts, convex_parts, shadow_on_line, sightline_blocked
 from reflectorcli.geometry.sweep import sort_by_key, subtract_intervals
+from reflectorcli.model.vocab import GAP_REASONS as _VOCAB_GAP_REASONS
 from reflectorcli.planning.placement import corner_spots
 from reflectorcli.units import json_float
 
@@ -97,8 +98,8 @@ __all__ = [
 #: Stretches shorter than this (metres) are not reported as gaps: they are single points where
 #: one reflector leaves view exactly where another enters, or floating-point slivers.
 MIN_GAP_M = 1e-6
-#: Gap reasons of CONTRACT.md, in report order.
-GAP_REASONS = ("ahead", "total", "geometry")
+#: Gap reasons of CONTRACT.md, in report order (defined in the vocabulary)
+GAP_REASONS = _VOCAB_GAP_REASONS
 #: Default tolerance of the position std (metres), as in the issue.
 DEFAULT_MAX_STD_M = 0.01
 #: Required reflector counts: ahead (the paper's fix) and in all (a robust full-pose fix).

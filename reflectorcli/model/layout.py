@@ -70,7 +70,7 @@ class Dropped:
 
     x: float
     y: float
-    reason: str
+    reason: DropReason
     road: str
     node: str
     #: the road or obstacle id that caused a ``corridor`` or ``obstacle`` drop
@@ -88,10 +88,10 @@ class Layout:
     xy: NDArray[np.float64]
     road: tuple[str | None, ...]
     node: tuple[str | None, ...]
-    side: tuple[str, ...]
+    side: tuple[Side, ...]
     calibration_nodes: tuple[str, ...]
     #: node id -> start cases it may serve (``charger``, ``previous_target``, ``return_path``)
-    start_roles: tuple[tuple[str, tuple[str, ...]], ...]
+    start_roles: tuple[tuple[str, tuple[StartCase, ...]], ...]
     dropped: tuple[Dropped, ...]
     #: things a planner should know that do not make the map wrong
     warnings: tuple[str, ...] = ()
@@ -118,7 +118,7 @@ class Layout:
         c = Counter(d.reason for d in self.dropped)
         return {r: c.get(r, 0) for r in DROP_REASONS}
 
-    def roles_of(self, node: str) -> tuple[str, ...]:
+    def roles_of(self, node: str) -> tuple[StartCase, ...]:
         return dict(self.start_roles).get(node, ())
 
     def to_json_dict(self, topo: Topology | None = None) -> dict[str, Any]:

@@ -57,6 +57,7 @@ from reflectorcli.geometry.visibility import (
 )
 from reflectorcli.model.layout import MERGE_TOL, Layout
 from reflectorcli.model.topology import Topology, fmt_num
+from reflectorcli.model.vocab import Side
 from reflectorcli.planning.placement import corner_spots, generate_layout
 
 __all__ = ["Settings", "Uncovered", "OptimizeResult", "Candidates", "candidates_of", "optimize_layout"]
@@ -125,7 +126,7 @@ class Candidates:
     xy: F
     road: tuple[str | None, ...]
     node: tuple[str | None, ...]
-    side: tuple[str, ...]
+    side: tuple[Side, ...]
     shapes: Reflectors
     forced: NDArray[np.bool_]
     #: "paper" (the placement rule), "extra" (the map's extras) or "mount"

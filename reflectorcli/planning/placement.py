@@ -41,6 +41,7 @@ from reflectorcli.model.layout import (
     load_layout,
     reflector_id,
 )
+from reflectorcli.model.vocab import Side, StartCase
 
 __all__ = [
     "corner_spots",
@@ -187,7 +188,7 @@ def generate_layout(topo: Topology) -> Layout:
     xy = pts[keep]
     road = [segs[spot_seg[reps[k]]].road for k in keep]
     node = [node_ids[spot_node[reps[k]]] for k in keep]
-    side = ["left" if spot_left[reps[k]] else "right" for k in keep]
+    side: list[Side] = ["left" if spot_left[reps[k]] else "right" for k in keep]
 
     # extra reflectors: must not duplicate a planned one, or stand in a road or an obstacle
     if topo.reflectors.extra:
@@ -228,11 +229,11 @@ def generate_layout(topo: Topology) -> Layout:
     node_ok = np.ones(len(topo.nodes), dtype=bool)
     np.logical_and.at(node_ok, spot_node, spot_placed)
     calib = tuple(node_ids[k] for k in np.flatnonzero(node_ok))
-    roles: list[tuple[str, tuple[str, ...]]] = []
+    roles: list[tuple[str, tuple[StartCase, ...]]] = []
     warnings: list[str] = []
     for k in np.flatnonzero(node_ok):
         tags = topo.nodes[k].tags
-        r = []
+        r: list[StartCase] = []
         if "charger" in tags:
             r.append("charger")
         if "station" in tags:
