@@ -12,6 +12,7 @@ meant (a new JSON field, a new line in a summary), regenerate them on purpose an
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import re
@@ -94,12 +95,32 @@ def output_of(args: list[str]) -> tuple[int, str]:
     return res.exit_code, res.stdout
 
 
+#: a JSON output larger than this is kept as its digest and an outline (a 16,000-reflector
+#: layout would be a 3.5 MB golden file); the outline shows what changed, the digest that it did
+MAX_INLINE_BYTES = 200_000
+
+
+def _outline(obj: Any) -> Any:
+    """Scalars as they are, lists as their length and first item, mappings by key."""
+    if isinstance(obj, dict):
+        return {k: _outline(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return {"items": len(obj), "first": _outline(obj[0]) if obj else None}
+    return obj
+
+
 def render(name: str, args: list[str]) -> str:
     """The golden file's text: the command line, its exit code and its scrubbed output."""
     code, stdout = output_of(args)
     body = scrub(name, stdout)
     if name.endswith(".json"):
-        return json.dumps({"argv": args, "exit": code, "stdout": json.loads(body)}, indent=1, ensure_ascii=False) + "\n"
+        data = json.loads(body)
+        head: dict[str, Any] = {"argv": args, "exit": code}
+        if len(body) > MAX_INLINE_BYTES:
+            head |= {"sha256": hashlib.sha256(body.encode()).hexdigest(), "outline": _outline(data)}
+        else:
+            head["stdout"] = data
+        return json.dumps(head, indent=1, ensure_ascii=False) + "\n"
     return f"$ reflectorcli {' '.join(args)}\n# exit {code}\n{body}"
 
 
