@@ -10,7 +10,7 @@ import pytest
 from helpers_cli import MISSIONS
 from helpers_sim import LINE_MAP, PERFECT, deep_merge, write_case
 from reflectorcli.errors import InputError
-from reflectorcli.sim import load_mission, override_paths, simulate
+from reflectorcli.sim import load_mission, override_paths, resolve_scheme, simulate
 
 GRID_MAP = {
     "name": "grid",
@@ -45,10 +45,10 @@ def test_a_multi_leg_mission_reaches_every_goal(tmp_path):
 
 
 def test_scheme_auto_follows_grid_spacing(tmp_path):
-    assert load_mission(write_case(tmp_path, {})).scheme == "limit"
+    assert resolve_scheme(load_mission(write_case(tmp_path, {})), None) == "limit"
     fine = deep_merge(LINE_MAP, {"grid": {"spacing_m": 0.5}})
-    assert load_mission(write_case(tmp_path, {}, fine)).scheme == "pid"
-    assert load_mission(write_case(tmp_path, {"control": {"scheme": "pid"}})).scheme == "pid"
+    assert resolve_scheme(load_mission(write_case(tmp_path, {}, fine)), None) == "pid"
+    assert resolve_scheme(load_mission(write_case(tmp_path, {"control": {"scheme": "pid"}})), None) == "pid"
 
 
 def test_overrides_change_settings_and_are_validated(tmp_path):
