@@ -131,3 +131,47 @@ def test_a_value_outside_the_vocabulary_is_a_located_error(tmp_path, field, valu
         load_layout(out)
     issue = exc.value.issues[0]
     assert issue.line > 1 and field in issue.path and "must be one of" in issue.message
+
+
+def test_optimize_writes_what_the_fast_path_reads(tmp_path, monkeypatch):
+    """optimize's own writer (with provenance and a column mount chosen): decoded the fast way,
+    the same layout as the schema's reading."""
+    from helpers_maps import topo_from
+
+    from reflectorcli.optimize import Settings, optimize_layout
+    from reflectorcli.optimize.output import write_optimized
+
+    data = {"roads": [{"id": "r", "points": [[0, 0], [4, 0]]}], "reflectors": {"omit": [[4.5, 0.5]]},
+            "mounts": [{"id": "c", "at": [5.5, 0.5]}]}
+    res = optimize_layout(topo_from(data), Settings())
+    assert res.passed and "mount" in res.layout.side
+    out = tmp_path / "opt.layout.yaml"
+    write_optimized(res, out)
+    assert "provenance:" in out.read_text()
+    assert layout_mod._decode_written(out.read_text()) is not None
+    fast, slow = _read_both(out, monkeypatch)
+    for f in _FIELDS:
+        assert getattr(fast, f) == getattr(slow, f), f
+    assert np.array_equal(fast.xy, slow.xy)
+
+
+def test_as_built_layouts_read_the_fast_way(tmp_path, monkeypatch):
+    """survey --check's as-built layout (surveyed reflectors, lost calibration nodes)."""
+    from helpers_cli import ROOT
+
+    from reflectorcli.asbuilt import compare_as_built, write_as_built_layout
+    from reflectorcli.io.measured import parse_measured
+    from reflectorcli.model.topology import load_map
+    from reflectorcli.planning.placement import generate_layout
+
+    topo = load_map(ROOT / "tests" / "golden" / "survey" / "mini.yaml")
+    plan = generate_layout(topo)
+    found = list(zip(plan.ids, plan.xy.tolist()))[1:]  # the first one missing on site
+    rows = ["id,x,y"] + [f"{rid},{x!r},{y!r}" for rid, (x, y) in found] + ["NEW,2,-0.6"]
+    out = tmp_path / "built.layout.yaml"
+    write_as_built_layout(topo, compare_as_built(plan, parse_measured("\n".join(rows) + "\n")), out)
+    assert layout_mod._decode_written(out.read_text()) is not None
+    fast, slow = _read_both(out, monkeypatch)
+    for f in _FIELDS:
+        assert getattr(fast, f) == getattr(slow, f), f
+    assert "surveyed" in fast.side
