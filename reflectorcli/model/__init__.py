@@ -1,6 +1,8 @@
 """The site as data: the map schema (pydantic, at the file boundary), its topology and reflector layouts.
 
-- :mod:`.schema`   pydantic models of map, mission and layout files; located validation errors
+- :mod:`.vocab`    every choice once (sides, drop reasons, start cases, schemes, kinds) as Literals
+- :mod:`.schema`   pydantic models of map, mission and layout files; located validation errors;
+  deprecated keys (:class:`~reflectorcli.model.schema.Deprecated`) warned with the way on
 - :mod:`.topology` lattice, nodes, roads, obstacles, lidar parameters (:func:`load_map`)
 - :mod:`.layout`   :class:`Layout` (reflectors as arrays) and layout files (:func:`load_layout`, :func:`write_layout`)
 """
