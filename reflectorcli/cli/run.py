@@ -19,6 +19,7 @@ from .common import (
     note_first_compile,
     out,
     refuse_clobber,
+    warn_issues,
 )
 from .progress import Quiet
 
@@ -77,6 +78,7 @@ def run_cmd(
         outputs = [("trace", trace), ("plot", plot), ("bag", bag_out)]
         refuse_clobber(outputs, [mission_file], final=False)
         mission = load_mission(mission_file)
+        warn_issues(mission.warnings)
         refuse_clobber(outputs, list(mission.input_files))
         note_first_compile()
         if bag is not None:  # the run as a ROS bag (sim.recording, io.bagwriter)

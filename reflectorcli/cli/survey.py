@@ -199,7 +199,7 @@ def _report_sheets(sp: Any, plan: Any, written: list[tuple[str, Path, int]], jso
 
 def _run_check(topo, plan, measured_path, tolerance_m, write_layout_path, json_out) -> None:  # type: ignore[no-untyped-def]
     from reflectorcli.io.measured import read_measured
-    from reflectorcli.planning.asbuilt import compare_as_built, write_as_built_layout
+    from reflectorcli.asbuilt import compare_as_built, write_as_built_layout
 
     measured = read_measured(measured_path)
     result = compare_as_built(plan, measured, tolerance=tolerance_m)

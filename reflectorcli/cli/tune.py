@@ -18,6 +18,7 @@ from .common import (
     out,
     parse_levels,
     refuse_clobber,
+    warn_issues,
 )
 from .progress import Quiet, progress_bar
 
@@ -66,7 +67,7 @@ def tune_cmd(
         from reflectorcli.studies.tuning import write_gains
 
         from ..errors import UsageError
-        from ..sim import load_mission
+        from ..sim import load_mission, resolve_scheme
 
         check_writable(output, "tuned mission")
         check_writable(log, "run log")
@@ -81,6 +82,7 @@ def tune_cmd(
                     raise UsageError(f"--{stage}-values must not be negative")
                 ladders[stage] = tuple(values)
         mission = load_mission(mission_file)
+        warn_issues(mission.warnings)
         note_first_compile()
         refuse_clobber([("tuned mission", output), ("run log", log)], list(mission.input_files))
         ranges = randomize_spec(mission)
@@ -114,7 +116,8 @@ def tune_cmd(
                     runs_log.finish()
         data = result.to_json()
         data["mission"] = mission.name
-        scheme_set = mission.scheme != "pid"
+        scheme_now = resolve_scheme(mission, None)
+        scheme_set = scheme_now != "pid"
         data["scheme_set"] = scheme_set
         wrote = False
         if output is not None and not result.interrupted:
@@ -127,7 +130,7 @@ def tune_cmd(
 
             out.print(tune_summary(data, mission=mission.name))
             if scheme_set:
-                out.print(f"note: the mission uses the {mission.scheme} scheme; the tuned copy sets control.scheme: pid")
+                out.print(f"note: the mission uses the {scheme_now} scheme; the tuned copy sets control.scheme: pid")
             if wrote:
                 out.print(f"wrote tuned mission {output}")
             if log is not None:

@@ -8,6 +8,7 @@ once, in :mod:`reflectorcli.model.topology`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Annotated, Any, Literal, TypeVar
 
 from annotated_types import Len
@@ -22,7 +23,17 @@ from pydantic import (
 
 from reflectorcli.errors import InputError, Issue, did_you_mean, format_path
 from reflectorcli.io.yamlio import Marked
-from reflectorcli.model.scheme import SCHEME_NAMES
+from reflectorcli.model.vocab import (
+    DropReason,
+    FixKind,
+    LayoutKind,
+    MountKind,
+    ObstacleKind,
+    ReflectorType,
+    SchemeName,
+    Side,
+    StartCase,
+)
 from reflectorcli.units import MAX_COORD_M
 
 __all__ = [
@@ -45,6 +56,9 @@ __all__ = [
     "MapLidarPart",
     "Strict_",
     "validate",
+    "Deprecated",
+    "deprecated_fields",
+    "deprecated_keys",
     "LayoutReflectorSpec",
     "LayoutDroppedSpec",
     "StartNodeSpec",
@@ -91,8 +105,6 @@ Angle = Range(-360, 360)
 Pitch = Range(0.01, 1000)
 #: Identifiers: letters, digits, ``_ . -``; must not start with a dot or dash.
 Id = Annotated[str, Strict(), Field(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.\-]*$", max_length=64)]
-#: A road-centring scheme's name (:class:`reflectorcli.model.scheme.Scheme`).
-SchemeName = Literal[SCHEME_NAMES]  # type: ignore[valid-type]
 
 
 class Strict_(BaseModel):
@@ -128,7 +140,7 @@ class RoadSpec(Strict_):
 
 class ObstacleSpec(Strict_):
     id: Id
-    kind: Literal["shelf", "wall", "column", "other"] = "other"
+    kind: ObstacleKind = "other"
     rect: Annotated[list[Coord], Len(4, 4)] | None = None
     polygon: Annotated[list[Point], Len(3, 10_000)] | None = None
     repeat: Repeat | None = None
@@ -147,7 +159,6 @@ class ReferenceSpec(Strict_):
     repeat: Repeat | None = None
 
 
-ReflectorType = Literal["cylinder", "flat"]
 #: an angle of incidence: above 0, at most 90 degrees
 Incidence = Annotated[float, Strict(), Field(gt=0, le=90, allow_inf_nan=False)]
 
@@ -240,7 +251,7 @@ class MountSpec(Strict_):
     """
 
     id: Id
-    kind: Literal["wall", "column", "upright", "other"] = "other"
+    kind: MountKind = "other"
     points: Annotated[list[Point], Len(2, 10_000)] | None = None
     at: Point | None = None
     pitch_m: Pitch | None = None  # type: ignore[valid-type]
@@ -287,6 +298,62 @@ class MapLidarPart(BaseModel):
     grid: Any
     roads: Any
     lidar: LidarSpec = LidarSpec()
+
+
+@dataclass(frozen=True)
+class Deprecated:
+    """Marks a field as kept for older files only: still accepted, never read, and warned about
+    (located, with the way on) by :func:`deprecated_keys`. Use as ``Annotated[T, Deprecated(...)]``."""
+
+    #: why the key no longer does anything
+    why: str
+    #: what to do instead
+    way_on: str
+
+
+def deprecated_fields(model: type[BaseModel]) -> dict[str, Deprecated]:
+    """The fields of ``model`` (not of nested models) marked :class:`Deprecated`."""
+    out: dict[str, Deprecated] = {}
+    for name, info in model.model_fields.items():
+        for meta in info.metadata:
+            if isinstance(meta, Deprecated):
+                out[name] = meta
+    return out
+
+
+def deprecated_keys(model: type[BaseModel], marked: Marked) -> tuple[Issue, ...]:
+    """A located warning for each deprecated key present in ``marked.data`` (a file that
+    :func:`validate` accepted against ``model``), in file order.
+
+    >>> from reflectorcli.io.yamlio import Marked
+    >>> m = Marked("m.yaml", {"localization": {"fix_gain": 0.5}}, {(): 1, ("localization", "fix_gain"): 7})
+    >>> [f"{i.line} {i.path}" for i in deprecated_keys(MissionFile, m)]
+    ['7 localization.fix_gain']
+    """
+    found: list[Issue] = []
+
+    def walk(cls: type[BaseModel], data: Any, loc: tuple[str | int, ...]) -> None:
+        if isinstance(data, list):
+            for k, item in enumerate(data):
+                walk(cls, item, (*loc, k))
+            return
+        if not isinstance(data, dict):
+            return
+        old = deprecated_fields(cls)
+        for key, value in data.items():
+            info = cls.model_fields.get(key)
+            if info is None:
+                continue
+            if key in old:
+                found.append(marked.issue((*loc, key), f"'{key}' is deprecated: {old[key].why}", old[key].way_on))
+                continue
+            inner = _innermost_model(info.annotation)
+            if inner is not None:
+                walk(inner, value, (*loc, key))
+
+    walk(model, marked.data, ())
+    return tuple(sorted(found))
+
 
 
 M = TypeVar("M", bound=BaseModel)
@@ -443,13 +510,13 @@ class LayoutReflectorSpec(Strict_):
     y: Coord
     road: Annotated[str, Strict()] | None = None
     node: Annotated[str, Strict()] | None = None
-    side: Literal["left", "right", "extra", "surveyed", "mount"] = "surveyed"
+    side: Side = "surveyed"
 
 
 class LayoutDroppedSpec(Strict_):
     x: Coord
     y: Coord
-    reason: Literal["corridor", "obstacle", "omit"]
+    reason: DropReason
     road: Annotated[str, Strict()]
     node: Annotated[str, Strict()]
     by: Annotated[str, Strict()] | None = None
@@ -457,13 +524,13 @@ class LayoutDroppedSpec(Strict_):
 
 class StartNodeSpec(Strict_):
     node: Annotated[str, Strict()]
-    roles: list[Literal["charger", "previous_target", "return_path"]]
+    roles: list[StartCase]
 
 
 class LayoutFile(Strict_):
     """A layout written by ``reflectorcli layout -o`` (or an as-built layout from ``survey``)."""
 
-    kind: Literal["reflectorcli/layout"]
+    kind: LayoutKind
     version: Literal[1]
     map_name: Annotated[str, Strict()]
     map: Annotated[str, Strict()] | None = None
@@ -518,7 +585,7 @@ def _bounded(lo: float, hi: float, *, lo_open: bool = False) -> Any:
 class MissionStartSpec(Strict_):
     """Where the task starts: a calibration node, in one of the method's three start cases."""
 
-    case: Literal["charger", "previous_target", "return_path"]
+    case: StartCase
     node: NodeRef
     #: the AGV's heading on the node; default: along the first road of the route
     heading_deg: _bounded(-360, 360) | None = None  # type: ignore[valid-type]
@@ -612,15 +679,19 @@ class ControlSpec(Strict_):
 class LocalizationSpec(Strict_):
     mismatch_threshold_m: _bounded(0, 10, lo_open=True) = 0.05  # type: ignore[valid-type]
     #: kept for older files; the estimator (an EKF) weighs each fix by its covariance instead
-    fix_gain: _bounded(0, 1, lo_open=True) = 0.5  # type: ignore[valid-type]
+    fix_gain: Annotated[_bounded(0, 1, lo_open=True), Deprecated(  # type: ignore[valid-type]
+        "ignored since the estimator became an EKF, which weighs each fix by its covariance",
+        "delete the key; to trust fixes less, raise sensors' noise or lower localization.max_fix_std_m")] = 0.5
     #: scans averaged for the calibration at the start node
     calibration_scans: Annotated[int, Strict(), Field(ge=1, le=100)] = 5
     #: fixes whose position standard deviation exceeds this are not used
     max_fix_std_m: _bounded(0, 10, lo_open=True) = 0.05  # type: ignore[valid-type]
     #: kept for older files; the estimator (an EKF) weighs the compass by its noise instead
-    compass_time_constant_s: _bounded(0, 1000, lo_open=True) = 2.0  # type: ignore[valid-type]
+    compass_time_constant_s: Annotated[_bounded(0, 1000, lo_open=True), Deprecated(  # type: ignore[valid-type]
+        "ignored since the estimator became an EKF, which weighs the compass by its noise",
+        "delete the key; the compass is weighed by sensors.compass_noise_deg")] = 2.0
     #: what the AGV navigates on: the full least-squares fix, or the paper's two-reflector fix
-    fix: Literal["full", "paper"] = "full"
+    fix: FixKind = "full"
     #: a fix is a mismatch when it is further than mismatch_threshold_m from the estimate and its
     #: innovation's squared Mahalanobis distance (2 dof) exceeds this (13.8: 99.9 %)
     mismatch_gate_chi2: _bounded(0, 1e6) = 13.8  # type: ignore[valid-type]

@@ -41,6 +41,7 @@ from reflectorcli.model.layout import (
     load_layout,
     reflector_id,
 )
+from reflectorcli.model.vocab import Side, StartCase
 
 __all__ = [
     "corner_spots",
@@ -134,6 +135,12 @@ def _obstacle_hits(topo: Topology, pts: NDArray[np.float64]) -> NDArray[np.int64
     return out
 
 
+def _nearest(tree: cKDTree, x: float, y: float) -> tuple[float, int]:
+    """Distance to and index of the tree point nearest ``(x, y)``."""
+    d, k = tree.query((x, y))
+    return float(d), int(k)
+
+
 def generate_layout(topo: Topology) -> Layout:
     """Apply the placement rule of CONTRACT.md to ``topo``.
 
@@ -161,14 +168,14 @@ def generate_layout(topo: Topology) -> Layout:
     issues: list[Issue] = []
     tree = cKDTree(pts)
     for oi, (ox, oy) in enumerate(topo.reflectors.omit):
-        dist, k = tree.query((ox, oy))
+        dist, ko = _nearest(tree, ox, oy)
         if dist > MERGE_TOL:
-            near = pts[k]
+            near = pts[ko]
             issues.append(_issue(topo, ("reflectors", "omit", oi),
                                  f"[{fmt_num(ox)}, {fmt_num(oy)}] is not a planned reflector spot",
                                  f"nearest planned spot is [{fmt_num(near[0])}, {fmt_num(near[1])}]"))
-        elif reason[k] < 0:
-            reason[k] = 2
+        elif reason[ko] < 0:
+            reason[ko] = 2
 
     placed = reason < 0
     rep_pos = np.full(len(spot_xy), -1, dtype=np.int64)
@@ -181,7 +188,7 @@ def generate_layout(topo: Topology) -> Layout:
     xy = pts[keep]
     road = [segs[spot_seg[reps[k]]].road for k in keep]
     node = [node_ids[spot_node[reps[k]]] for k in keep]
-    side = ["left" if spot_left[reps[k]] else "right" for k in keep]
+    side: list[Side] = ["left" if spot_left[reps[k]] else "right" for k in keep]
 
     # extra reflectors: must not duplicate a planned one, or stand in a road or an obstacle
     if topo.reflectors.extra:
@@ -193,9 +200,9 @@ def generate_layout(topo: Topology) -> Layout:
         for ei, (eid, ex, ey) in enumerate(topo.reflectors.extra):
             loc = ("reflectors", "extra", ei)
             if placed_tree is not None:
-                dist, k = placed_tree.query((ex, ey))
+                dist, ke = _nearest(placed_tree, ex, ey)
                 if dist <= MERGE_TOL:
-                    issues.append(_issue(topo, (*loc, "at"), f"extra reflector '{eid}' is on planned reflector {ids[k]}",
+                    issues.append(_issue(topo, (*loc, "at"), f"extra reflector '{eid}' is on planned reflector {ids[ke]}",
                                          "remove it, or list the planned spot in 'omit' and move this one"))
                     continue
             if ex_corr[ei] >= 0:
@@ -222,11 +229,11 @@ def generate_layout(topo: Topology) -> Layout:
     node_ok = np.ones(len(topo.nodes), dtype=bool)
     np.logical_and.at(node_ok, spot_node, spot_placed)
     calib = tuple(node_ids[k] for k in np.flatnonzero(node_ok))
-    roles: list[tuple[str, tuple[str, ...]]] = []
+    roles: list[tuple[str, tuple[StartCase, ...]]] = []
     warnings: list[str] = []
     for k in np.flatnonzero(node_ok):
         tags = topo.nodes[k].tags
-        r = []
+        r: list[StartCase] = []
         if "charger" in tags:
             r.append("charger")
         if "station" in tags:

@@ -24,7 +24,7 @@ from typing import Any
 from reflectorcli.io.yamlio import Marked, load_marked
 from reflectorcli.model import budget as _budget
 from reflectorcli.model.layout import Layout, load_layout
-from reflectorcli.model.schema import MissionFile, validate
+from reflectorcli.model.schema import MissionFile, deprecated_keys, validate
 from reflectorcli.model.topology import Topology, load_map
 from reflectorcli.planning.placement import generate_layout
 
@@ -119,6 +119,8 @@ class Mission:
     world_layout: Layout | None = None
     #: the ``world.obstacles`` (unmapped, they block the laser)
     world_obstacles: tuple[Any, ...] = ()
+    #: located warnings about the file (deprecated keys), for the command to show
+    warnings: tuple[Issue, ...] = field(default=(), compare=False)
 
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
@@ -149,14 +151,6 @@ class Mission:
         return self.spec.seed
 
     @property
-    def scheme(self) -> str:
-        """The road-centring scheme the mission uses (``auto`` resolved by the grid spacing)."""
-        s = self.spec.control.scheme
-        if s == "auto":
-            return "limit" if self.topo.lattice.spacing >= 1.0 else "pid"
-        return s
-
-    @property
     def start_corners(self) -> Any:
         """Indices into the layout of the start node's corner reflectors (four on a plain road)."""
         return self.corners_of(self.spec.start.node)
@@ -178,7 +172,7 @@ class Mission:
             out = np.zeros(0, dtype=np.int64)
         else:
             d, k = self.layout.tree.query(spots)
-            out = np.unique(k[d <= MERGE_TOL]).astype(np.int64)
+            out = np.unique(np.asarray(k)[np.asarray(d) <= MERGE_TOL]).astype(np.int64)
         known[node_id] = out
         return out
 
@@ -291,7 +285,7 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
         if more:
             raise InputError([*schema_error.issues, *more]) from None
         raise
-    return _build(spec, Path(path), marked, None, None)
+    return replace(_build(spec, Path(path), marked, None, None), warnings=deprecated_keys(MissionFile, marked))
 
 
 def _issues_beside(schema_error: InputError, marked: Marked, path: Path) -> list[Issue]:
@@ -500,8 +494,8 @@ def time_limit(mission: Mission) -> float:
     turns = sum(len(leg.straights) for leg in mission.legs)
     turn_time = math.pi / math.radians(v.turn_rate_deg_s) + 2.0
     calib = mission.spec.localization.calibration_scans / mission.topo.lidar.rate_hz
-    return 2.0 * mission.route_length / v.slow_speed_mps + turns * (turn_time + 2 * v.speed_mps / v.accel_mps2) \
-        + calib + 30.0
+    return float(2.0 * mission.route_length / v.slow_speed_mps + turns * (turn_time + 2 * v.speed_mps / v.accel_mps2)
+                 + calib + 30.0)
 
 
 def _node_hint(name: str, topo: Topology, layout: Layout | None) -> str:
