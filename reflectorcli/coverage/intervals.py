@@ -932,7 +932,7 @@ def _run_counts(k0: NDArray[np.int64], k1: NDArray[np.int64], n: int) -> NDArray
 
 def _association(vis: _Vis, segs: _Segs, xy: NDArray[np.float64], ids: Sequence[str], m: float,
                  topo: "Topology") -> AssociationMargin:
-    from scipy.spatial import cKDTree
+    from reflectorcli.geometry.neighbours import PointTree
 
     if len(xy) < 2 or not len(vis.seg):
         return AssociationMargin(math.inf)
@@ -946,7 +946,7 @@ def _association(vis: _Vis, segs: _Segs, xy: NDArray[np.float64], ids: Sequence[
     order = np.argsort(key, kind="stable")
     key, seg, refl, t0, t1 = key[order], seg[order], refl[order], t0[order], t1[order]
     by_refl = np.searchsorted(refl, np.arange(len(xy) + 1))
-    tree = cKDTree(xy)
+    tree = PointTree(xy)
     nn, _ = tree.query(xy, k=2)
     radius = float(np.min(nn[:, 1])) * 1.5 + 1e-9
     n_seg = len(segs.length)
@@ -1031,9 +1031,9 @@ def _calibration(topo: "Topology", layout: "Layout", parts: ConvexParts, r_min: 
     p_start = np.concatenate([[0], np.cumsum(n_p)[:-1]])
     tol = 0.25 * min(spacing, min(s.width for s in topo.segments))
     if len(xy) and len(corners):
-        from scipy.spatial import cKDTree
+        from reflectorcli.geometry.neighbours import PointTree
 
-        dist, near = cKDTree(xy).query(corners)
+        dist, near = PointTree(xy).query(corners)
         found = dist <= tol
     else:
         near = np.zeros(len(corners), dtype=np.int64)
@@ -1079,7 +1079,7 @@ def _calibration_rule(lp: NDArray[np.float64], j: NDArray[np.int64], d: NDArray[
                       offset: NDArray[np.float64], m: float) -> NDArray[np.bool_]:
     """Rules 2, 3 and 5 for (pose, corner reflector) rows: field of view (heading from the pose's
     offset from its node: the lidar sits ``m`` ahead), full hit, not hidden by a nearer reflector."""
-    from scipy.spatial import cKDTree
+    from reflectorcli.geometry.neighbours import PointTree
 
     from reflectorcli.geometry.angles import wrap_angle as _wrap
     from reflectorcli.geometry.visibility import FLAT, angular_spans
@@ -1103,7 +1103,7 @@ def _calibration_rule(lp: NDArray[np.float64], j: NDArray[np.int64], d: NDArray[
         return ok
     # the reflectors nearer than the corner (a few: the node's other corners); K nearest at a
     # time, more for the rows that fill all K
-    tree = cKDTree(refl.xy)
+    tree = PointTree(refl.xy)
     k_near = min(16, len(refl))
     dist, nb = tree.query(lp[rows], k=k_near, distance_upper_bound=float(d[rows].max()) + 1e-6)
     dist, nb = dist.reshape(len(rows), -1), nb.reshape(len(rows), -1)

@@ -206,7 +206,8 @@ def map_reflectors(bag: str | Path, plan: Layout, lidar: Any, *, obstacles: list
     say(f"adjusting {len(obs.poses)} poses and {len(est_lm)} reflectors", 0.5)
     adj = adjust(obs.poses, obs.odom, lm0, est_lm < n_plan, np.vstack([plan.xy, centres])[est_lm]
                  if len(centres) else plan.xy[est_lm], obs.scan[sel], remap[lm[sel]], obs.ranges[sel],
-                 obs.bearings[sel], range_std=float(lidar.range_noise), bearing_std=float(lidar.bearing_noise))
+                 obs.bearings[sel], range_std=float(lidar.range_noise), bearing_std=float(lidar.bearing_noise),
+                 hits=obs.hits[sel])
     std = np.sqrt(np.maximum(np.linalg.eigvalsh(adj.cov)[:, -1], 0.0)) if len(adj.cov) else np.zeros(0)
     xy = np.full((n_plan, 2), np.nan)
     sd = np.full(n_plan, np.nan)

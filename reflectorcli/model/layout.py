@@ -11,12 +11,11 @@ from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Annotated, Any, Literal, Optional, get_args, get_origin
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Optional, get_args, get_origin
 
 import msgspec
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from reflectorcli.errors import InputError
 from reflectorcli.io.files import atomic_write, read_text
@@ -24,6 +23,9 @@ from reflectorcli.io.yamlio import dump_flow_yaml, load_marked
 from reflectorcli.model.schema import LayoutFile, validate
 from reflectorcli.model.topology import Topology, fmt_num
 from reflectorcli.units import MAX_COORD_M, json_float
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 __all__ = [
     "MERGE_TOL",
@@ -104,6 +106,8 @@ class Layout:
     @cached_property
     def tree(self) -> cKDTree:
         """KD-tree over reflector positions, for association and neighbour queries."""
+        from scipy.spatial import cKDTree  # not at import: scipy.spatial costs more than a layout takes
+
         return cKDTree(self.xy)
 
     def counts_per_road(self) -> dict[str, int]:

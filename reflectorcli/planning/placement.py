@@ -7,8 +7,9 @@ than ``w/2`` to the centre line, within the segment's extent), strictly inside a
 listed in ``omit`` is dropped with its reason. A node whose every corner spot, on every road
 through it, holds a reflector is a calibration node.
 
-The work is vectorised: spots are numpy arrays, merging uses a KD-tree, the corridor and
-obstacle tests use shapely's STRtree.
+The work is vectorised: spots are numpy arrays; merging, the nearest-spot queries, the corridor
+and obstacle tests use shapely's STRtree (no scipy on the layout's path: it would cost more to
+import than the whole placement takes).
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import shapely
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from reflectorcli.errors import InputError, Issue
 from reflectorcli.model.topology import (
@@ -82,19 +82,50 @@ def corner_spots(topo: Topology) -> tuple[NDArray[np.float64], NDArray[np.int64]
 
 
 def _merge(xy: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Cluster spots closer than MERGE_TOL. Returns (representative spot of each spot, reps in order)."""
-    n = len(xy)
-    pairs = cKDTree(xy).query_pairs(MERGE_TOL, output_type="ndarray")
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components  # lazy: 70 ms of import
+    """Cluster spots closer than MERGE_TOL. Returns (representative spot of each spot, reps in order).
 
-    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, label = connected_components(graph, directed=False)
-    first = np.full(label.max() + 1, n, dtype=np.int64)
-    np.minimum.at(first, label, np.arange(n))
-    rep_of_spot = first[label]
+    The representative is the lowest spot index of its cluster (connected components of the
+    pairs at most MERGE_TOL apart).
+    """
+    n = len(xy)
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    geoms = np.asarray(shapely.points(xy))
+    a, b = shapely.STRtree(geoms).query(geoms, predicate="dwithin", distance=MERGE_TOL)
+    rep_of_spot = _component_min(n, a.astype(np.int64), b.astype(np.int64))
     reps = np.unique(rep_of_spot)  # sorted: order of first appearance
     return rep_of_spot, reps
+
+
+def _component_min(n: int, a: NDArray[np.int64], b: NDArray[np.int64]) -> NDArray[np.int64]:
+    """The lowest index of each node's connected component, for the undirected edges ``(a, b)``:
+    minimum-label propagation with pointer jumping.
+
+    >>> _component_min(5, np.array([3, 1]), np.array([1, 4])).tolist()
+    [0, 1, 2, 1, 1]
+    """
+    label = np.arange(n, dtype=np.int64)
+    while True:
+        new = label.copy()
+        np.minimum.at(new, a, label[b])
+        np.minimum.at(new, b, label[a])
+        new = new[new]
+        if np.array_equal(new, label):
+            return label
+        label = new
+
+
+def _nearest(pts: NDArray[np.float64], query: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Distance to and index of the nearest of ``pts`` for every row of ``query`` (``inf`` and 0
+    when ``pts`` is empty)."""
+    if not len(pts) or not len(query):
+        return np.full(len(query), np.inf), np.zeros(len(query), dtype=np.int64)
+    tree = shapely.STRtree(np.asarray(shapely.points(pts)))
+    (qi, k), dist = tree.query_nearest(shapely.points(query), return_distance=True, all_matches=False)
+    out_d = np.full(len(query), np.inf)
+    out_k = np.zeros(len(query), dtype=np.int64)
+    out_d[qi], out_k[qi] = dist, k
+    return out_d, out_k
 
 
 def _corridor_hits(topo: Topology, pts: NDArray[np.float64]) -> NDArray[np.int64]:
@@ -159,16 +190,18 @@ def generate_layout(topo: Topology) -> Layout:
         by[k] = topo.obstacles[obs[k]].id
 
     issues: list[Issue] = []
-    tree = cKDTree(pts)
-    for oi, (ox, oy) in enumerate(topo.reflectors.omit):
-        dist, k = tree.query((ox, oy))
+    omit = list(topo.reflectors.omit)
+    omit_d, omit_k = _nearest(pts, np.array(omit, dtype=float).reshape(-1, 2))
+    for oi, (ox, oy) in enumerate(omit):
+        dist, ko = float(omit_d[oi]), int(omit_k[oi])
         if dist > MERGE_TOL:
-            near = pts[k]
+            near = pts[ko] if len(pts) else None
             issues.append(_issue(topo, ("reflectors", "omit", oi),
                                  f"[{fmt_num(ox)}, {fmt_num(oy)}] is not a planned reflector spot",
-                                 f"nearest planned spot is [{fmt_num(near[0])}, {fmt_num(near[1])}]"))
-        elif reason[k] < 0:
-            reason[k] = 2
+                                 f"nearest planned spot is [{fmt_num(near[0])}, {fmt_num(near[1])}]"
+                                 if near is not None else "the map plans no reflector spot"))
+        elif reason[ko] < 0:
+            reason[ko] = 2
 
     placed = reason < 0
     rep_pos = np.full(len(spot_xy), -1, dtype=np.int64)
@@ -188,16 +221,15 @@ def generate_layout(topo: Topology) -> Layout:
         ex_xy = np.array([(x, y) for _, x, y in topo.reflectors.extra], dtype=float)
         ex_corr = _corridor_hits(topo, ex_xy)
         ex_obs = _obstacle_hits(topo, ex_xy)
-        placed_tree = cKDTree(xy) if len(xy) else None
+        ex_d, ex_k = _nearest(xy, ex_xy)
         taken = set(ids)
         for ei, (eid, ex, ey) in enumerate(topo.reflectors.extra):
             loc = ("reflectors", "extra", ei)
-            if placed_tree is not None:
-                dist, k = placed_tree.query((ex, ey))
-                if dist <= MERGE_TOL:
-                    issues.append(_issue(topo, (*loc, "at"), f"extra reflector '{eid}' is on planned reflector {ids[k]}",
-                                         "remove it, or list the planned spot in 'omit' and move this one"))
-                    continue
+            if ex_d[ei] <= MERGE_TOL:
+                issues.append(_issue(topo, (*loc, "at"), f"extra reflector '{eid}' is on planned reflector "
+                                     f"{ids[int(ex_k[ei])]}",
+                                     "remove it, or list the planned spot in 'omit' and move this one"))
+                continue
             if ex_corr[ei] >= 0:
                 issues.append(_issue(topo, (*loc, "at"), f"extra reflector '{eid}' stands inside road "
                                      f"'{segs[ex_corr[ei]].road}'", "reflectors stand beside roads"))
