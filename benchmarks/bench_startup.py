@@ -10,9 +10,15 @@ CPU time (user + system, from the child's rusage) is printed beside the wall tim
 less from a loaded machine than the wall clock does.
 
 Then ``python -X importtime`` of each command lists the imports that cost most (cumulative
-microseconds, the top-level packages only).
+microseconds, the top-level packages only), and whether a command imports a package it does not
+use (scipy.spatial, numba, matplotlib, dask, ezdxf, rosbags: each on its own path only).
 
-Run: .venv/bin/python benchmarks/bench_startup.py [--repeats N] [--top K] [--no-importtime]
+Last, the simulator's first run in a process against a warm one (``pick-run``, fresh processes,
+median): where the first run's extra time goes, numba's loading of the compiled kernels from its
+cache (calls, seconds) and, inside it, the one-time set-up of numba's typing and target contexts
+that the first cached kernel of a process triggers.
+
+Run: .venv/bin/python benchmarks/bench_startup.py [--repeats N] [--top K] [--no-importtime] [--no-first-run]
 """
 
 from __future__ import annotations
@@ -39,6 +45,43 @@ COMMANDS: list[tuple[str, list[str], float | None, float | None]] = [
     ("--help", ["--help"], None, None),
 ]
 NUMPY = ("import numpy", [sys.executable, "-c", "import numpy"])
+#: packages each command must not import (their own paths only)
+HEAVY = ("scipy.spatial", "scipy.optimize", "numba", "matplotlib", "dask", "ezdxf", "rosbags")
+
+#: one fresh process: the first simulation of pick-run against a warm one, numba's cache loading
+FIRST_RUN = r"""
+import json, sys, time
+t0 = time.perf_counter()
+import numba.core.base as base, numba.core.caching as caching
+from reflectorcli.sim import load_mission
+from reflectorcli.sim.runner import simulate
+spent = {"load": 0.0, "loads": 0, "refresh": 0.0}
+_load, _refresh = caching.Cache.load_overload, base.BaseContext.refresh
+def load(self, *a, **k):
+    t = time.perf_counter()
+    try:
+        return _load(self, *a, **k)
+    finally:
+        spent["load"] += time.perf_counter() - t
+        spent["loads"] += 1
+def refresh(self, *a, **k):
+    t = time.perf_counter()
+    try:
+        return _refresh(self, *a, **k)
+    finally:
+        spent["refresh"] += time.perf_counter() - t
+caching.Cache.load_overload, base.BaseContext.refresh = load, refresh
+t1 = time.perf_counter()
+m = load_mission("missions/pick-run.yaml")
+t2 = time.perf_counter()
+simulate(m)
+t3 = time.perf_counter()
+first_load, first_refresh, loads = spent["load"], spent["refresh"], spent["loads"]
+simulate(m)
+t4 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "mission": t2 - t1, "first": t3 - t2, "warm": t4 - t3, "cache_load": first_load,
+                  "loads": loads, "refresh": first_refresh}))
+"""
 
 
 def _argv(args: list[str]) -> list[str]:
@@ -68,25 +111,53 @@ def whole_process(repeats: int) -> dict[str, list[tuple[float, float]]]:
     return times
 
 
-def importtime(args: list[str], top: int) -> list[tuple[int, int, str]]:
-    """``(cumulative us, self us, module)`` of the costliest top-level imports of one command."""
+def importtime(args: list[str], top: int) -> tuple[list[tuple[int, int, str]], list[tuple[str, int]]]:
+    """``(cumulative us, self us, module)`` of the costliest top-level imports of one command, and
+    the :data:`HEAVY` packages it imported (name, cumulative us)."""
     if CLI:
         argv = [sys.executable, "-X", "importtime", CLI, *args]
     else:
         argv = [sys.executable, "-X", "importtime", "-c", "from reflectorcli.cli import main; main()", *args]
     proc = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, check=False)
     rows = []
+    heavy: list[tuple[str, int]] = []
     for line in proc.stderr.splitlines():
         if not line.startswith("import time:") or "|" not in line or "self [us]" in line:
             continue
         _, self_us, cum_us, name = (p.strip(" ") for p in line.replace("import time:", "|").split("|"))
         depth = (len(name) - len(name.lstrip(" "))) // 2
         name = name.strip()
+        if name in HEAVY:
+            heavy.append((name, int(cum_us)))
         # top-level packages (numpy, scipy.spatial, reflectorcli.sim, ...): the first two levels
         if depth <= 1:
             rows.append((int(cum_us), int(self_us), name))
     rows.sort(reverse=True)
-    return rows[:top]
+    return rows[:top], heavy
+
+
+def first_run(repeats: int) -> None:
+    """The simulator's first run in a process against a warm one (fresh processes, median)."""
+    import json
+
+    rows = []
+    for _ in range(repeats):
+        proc = subprocess.run([sys.executable, "-c", FIRST_RUN], cwd=ROOT, capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            print("first run: failed:", proc.stderr.strip().splitlines()[-1:] or "")
+            return
+        rows.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+
+    def med(key: str) -> float:
+        return statistics.median(r[key] for r in rows)
+
+    first, warm = med("first"), med("warm")
+    print(f"\nsimulator, pick-run, median of {repeats} fresh processes: first run {first:.3f} s, warm run "
+          f"{warm:.3f} s, first / warm {first / warm:.2f} (target <= 1.5)")
+    print(f"  of the first run: numba's cache loading {med('cache_load'):.3f} s over {int(med('loads'))} kernels, of "
+          f"which {med('refresh'):.3f} s numba's one-time context set-up; the rest "
+          f"{first - med('cache_load'):.3f} s (warm {warm:.3f} s)")
+    print(f"  before it: imports {med('import'):.3f} s, loading the mission {med('mission'):.3f} s")
 
 
 def _load() -> str:
@@ -102,6 +173,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=7, help="rounds of every command (median reported)")
     ap.add_argument("--top", type=int, default=8, help="imports listed per command")
     ap.add_argument("--no-importtime", action="store_true", help="skip the -X importtime listing")
+    ap.add_argument("--no-first-run", action="store_true", help="skip the simulator's first-run figure")
     args = ap.parse_args()
 
     print(f"whole process, median of {args.repeats} (min in brackets); {_load()} before")
@@ -122,13 +194,15 @@ def main() -> None:
     print(_load() + " after")
     if shutil.which("hyperfine"):
         print("(hyperfine is installed: e.g. hyperfine -w 2 'reflectorcli layout maps/paper-1m.yaml --json')")
-    if args.no_importtime:
-        return
-    for label, cmd, _, _ in COMMANDS:
-        rows = importtime(cmd, args.top)
-        print(f"\n-X importtime: reflectorcli {' '.join(cmd)}  (cumulative ms, self ms, module)")
-        for cum, own, name in rows:
-            print(f"  {cum / 1e3:8.1f} {own / 1e3:8.1f}  {name}")
+    if not args.no_importtime:
+        for label, cmd, _, _ in COMMANDS:
+            rows, heavy = importtime(cmd, args.top)
+            print(f"\n-X importtime: reflectorcli {' '.join(cmd)}  (cumulative ms, self ms, module)")
+            for cum, own, name in rows:
+                print(f"  {cum / 1e3:8.1f} {own / 1e3:8.1f}  {name}")
+            print("  imports of", ", ".join(HEAVY) + ":", ", ".join(f"{n} {us / 1e3:.0f} ms" for n, us in heavy) or "none")
+    if not args.no_first_run:
+        first_run(max(3, args.repeats // 2))
 
 
 if __name__ == "__main__":

@@ -48,10 +48,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
-from scipy.special import (
-    chdtri as _chdtri,  # chi-square quantiles; scipy.stats takes a second to import
-)
+from reflectorcli.geometry.neighbours import PointTree
 
 from reflectorcli.geometry.angles import wrap_angle
 
@@ -305,7 +302,7 @@ class Localizer:
         self.range_std = max(float(range_std_m), 1e-6)
         self.bearing_std = max(float(bearing_std_rad), 1e-8)
         self.max_range = float(max_range_m)
-        self.tree = cKDTree(xy) if len(xy) else None
+        self.tree = PointTree(xy) if len(xy) else None
         if len(xy) >= 2:
             d, _ = self.tree.query(xy, k=2)  # type: ignore[union-attr]
             self.spacing = float(np.median(d[:, 1]))
@@ -317,8 +314,13 @@ class Localizer:
         # coarse gates stay below half the spacing: a grid shifted by one spacing must not match
         self.gate_cap = 0.45 * self.spacing
         self.coarse_count = int(coarse_count)
-        self._chi2_gate = float(_chdtri(2, _ALPHA))
-        self._chi2_table = np.concatenate([[np.inf], _chdtri(np.arange(1, 4097), _ALPHA)])
+        from reflectorcli.localize import chi2_table  # scipy.special's chdtri, stored
+
+        if _ALPHA == chi2_table.ALPHA:
+            self._chi2_gate, self._chi2_table = chi2_table.GATE, chi2_table.TABLE
+        else:
+            table = chi2_table.generate(_ALPHA)
+            self._chi2_gate, self._chi2_table = float(table[2]), table
         #: the edge filter (rule 5's edges seen in the scan itself; 0: off): a detection within one
         #: beam footprint (widened by ``edge_margin_m``) in angle of a nearer one is a partly hidden
         #: reflector's biased centre and is left out of the fine fit

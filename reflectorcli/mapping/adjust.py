@@ -59,7 +59,7 @@ HIT_CLASSES = (3, 4, 6, 10)
 MIN_CLASS = 30
 #: Gauss-Newton steps at most per solution, and the step (m, rad) that counts as converged
 MAX_STEPS = 30
-STEP_TOL = 1e-5
+STEP_TOL = 3e-5
 
 
 @dataclass(frozen=True, eq=False)
@@ -236,13 +236,11 @@ def adjust(poses0: NDArray[np.float64], odom: NDArray[np.float64], lm0: NDArray[
     G[2, 2 * pl] = -arm[:, 1] / arm2
     G[2, 2 * pl + 1] = arm[:, 0] / arm2
     try:
-        E = np.zeros((n_x, nl))
-        E[3 * P + np.arange(nl), np.arange(nl)] = 1.0
-        C = _factor(JW @ J).solve(E)[3 * P: 3 * P + nl]
+        C = _Normal(JW @ J, 3 * P).inverse_rest()[:nl, :nl]
         C = 0.5 * (C + C.T)
         CG = C @ G.T
         cov_l = C - CG @ np.linalg.solve(G @ CG, CG.T)
-    except (RuntimeError, np.linalg.LinAlgError):
+    except (RuntimeError, ValueError, np.linalg.LinAlgError):
         cov_l = np.full((nl, nl), np.nan)
     # scale by the observations' own spread when it exceeds the stated noise (a robust estimate)
     mad = np.median(np.abs(ro)) / 0.6745 if len(ro) else 1.0
@@ -277,6 +275,31 @@ def _factor(H: Any) -> Any:
     from scipy.sparse.linalg import splu
 
     return splu(H.tocsc(), permc_spec="MMD_AT_PLUS_A")
+
+
+class _Normal:
+    """The normal matrix ``H`` split into the poses (the first ``n_p`` unknowns: banded, each pose
+    touches its neighbours only) and the rest (landmarks, offset): ``S^-1``, the inverse of the
+    Schur complement ``S = D - B^T A^-1 B`` (a few hundred unknowns), is the rest's block of
+    ``H^-1``, the landmarks' covariance, without inverting ``H`` (thousands of poses)."""
+
+    def __init__(self, H: Any, n_p: int) -> None:
+        from scipy.linalg import cho_factor
+        from scipy.sparse.linalg import splu
+
+        H = H.tocsc()
+        self.n_p = n_p
+        self.A = splu(H[:n_p, :n_p], permc_spec="MMD_AT_PLUS_A")
+        self.B = H[:n_p, n_p:].toarray()
+        self.AiB = self.A.solve(self.B) if n_p else self.B
+        S = H[n_p:, n_p:].toarray() - self.B.T @ self.AiB
+        self.S = 0.5 * (S + S.T)
+        self.cho = cho_factor(self.S)
+
+    def inverse_rest(self) -> NDArray[np.float64]:
+        from scipy.linalg import cho_solve
+
+        return np.asarray(cho_solve(self.cho, np.eye(len(self.S))))
 
 
 def noise_classes(hits: NDArray[np.int64]) -> NDArray[np.int64]:

@@ -240,7 +240,8 @@ def map_reflectors(bag: str | Path, plan: Layout, lidar: Any, *, obstacles: list
     stats = {"scans": len(drive.frames), "poses": len(obs.poses), "fixed_scans": obs.fixed,
              "observations": int(sel.sum()), "rms_range_residual_m": round(adj.rms_range_m, 6),
              "rms_bearing_residual_deg": round(math.degrees(adj.rms_bearing_rad), 6),
-             "function_evaluations": adj.iterations, "wall_time_s": round(time.perf_counter() - t0, 3)}
+             "function_evaluations": adj.iterations, "range_offset_m": round(adj.range_offset_m, 6),
+             "install_scatter_m": round(adj.scatter_m, 6), "wall_time_s": round(time.perf_counter() - t0, 3)}
     say("done", 1.0)
     return MappingResult(plan=plan, xy=xy, std=sd, seen=seen_scans.astype(np.int64), missing=missing,
                          not_covered=not_cov, unexpected_xy=adj.landmarks[um], unexpected_std=std[um],

@@ -25,7 +25,7 @@ from reflectorcli.model.topology import Topology, fmt_num
 from reflectorcli.units import MAX_COORD_M, json_float
 
 if TYPE_CHECKING:
-    from scipy.spatial import cKDTree
+    from reflectorcli.geometry.neighbours import PointTree
 
 __all__ = [
     "MERGE_TOL",
@@ -104,11 +104,12 @@ class Layout:
         return {rid: k for k, rid in enumerate(self.ids)}
 
     @cached_property
-    def tree(self) -> cKDTree:
-        """KD-tree over reflector positions, for association and neighbour queries."""
-        from scipy.spatial import cKDTree  # not at import: scipy.spatial costs more than a layout takes
+    def tree(self) -> PointTree:
+        """Neighbour queries over reflector positions (the KD-tree's, without scipy.spatial: it
+        costs more to import than a layout takes)."""
+        from reflectorcli.geometry.neighbours import PointTree
 
-        return cKDTree(self.xy)
+        return PointTree(self.xy)
 
     def counts_per_road(self) -> dict[str, int]:
         """Reflectors credited to each road (a shared reflector counts for the first road)."""

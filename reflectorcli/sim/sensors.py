@@ -37,7 +37,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import shapely
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
+from reflectorcli.geometry.neighbours import PointTree
 
 from reflectorcli.geometry.visibility import NEARER_TOL, LidarRule, pairs_near
 
@@ -353,7 +353,7 @@ class Lidar:
         self.piece_is_rect = np.array([
             bool(np.allclose(np.abs(pl[:, :2]), [[1, 0], [1, 0], [0, 1], [0, 1]])) for pl in self.planes
         ], dtype=bool).reshape(-1)
-        self._tree = cKDTree(self.xy) if len(self.xy) else None
+        self._tree = PointTree(self.xy) if len(self.xy) else None
         shared = cells if cells is not None else {}
         key = (self.reach, self.min_range, self.cell, len(self.xy), len(self.planes), self.radius,
                self.rule.beam_width, self.rule.divergence)
