@@ -38,6 +38,12 @@ class PointTree:
         self.n = len(self.data)
         self._tree = shapely.STRtree(np.asarray(shapely.points(self.data)))
 
+    @staticmethod
+    def _boxes(pts: NDArray[np.float64], r: float) -> Any:
+        """Squares of half-side ``r`` (a hair more: the exact test follows) around the points."""
+        h = float(r) * (1 + 1e-9) + 1e-12
+        return shapely.box(pts[:, 0] - h, pts[:, 1] - h, pts[:, 0] + h, pts[:, 1] + h)
+
     def _within(self, pts: NDArray[np.float64], r: float, *, strict: bool = False
                 ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
         """(query row, point, distance) of every point within ``r`` of a query point (closer than
@@ -47,8 +53,7 @@ class PointTree:
             qi = np.repeat(np.arange(len(pts), dtype=np.int64), self.n)
             pi = np.tile(np.arange(self.n, dtype=np.int64), len(pts))
         else:
-            qi, pi = self._tree.query(shapely.points(pts), predicate="dwithin",
-                                      distance=float(r) * (1 + 1e-9) + 1e-12)  # loose: the test is below
+            qi, pi = self._tree.query(self._boxes(pts, r))  # candidates by box; the exact test below
             qi, pi = qi.astype(np.int64), pi.astype(np.int64)
         dx = pts[qi, 0] - self.data[pi, 0]
         dy = pts[qi, 1] - self.data[pi, 1]
@@ -104,5 +109,9 @@ class PointTree:
 
     def query_ball_point(self, x: ArrayLike, r: float) -> list[int]:
         """Indices of the points at most ``r`` from the point ``x``, ascending."""
-        _, pi, _ = self._within(np.asarray(x, dtype=float).reshape(1, 2), float(r))
-        return sorted(int(i) for i in pi)
+        p = np.asarray(x, dtype=float).reshape(2)
+        pi = np.asarray(self._tree.query(self._boxes(p.reshape(1, 2), r)[0]), dtype=np.int64)
+        dx = p[0] - self.data[pi, 0]
+        dy = p[1] - self.data[pi, 1]
+        keep = dx * dx + dy * dy <= float(r) * float(r)
+        return [int(i) for i in np.sort(pi[keep]).tolist()]
