@@ -11,12 +11,11 @@ from collections import Counter
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from typing import Annotated, Any, Literal, Optional, get_args, get_origin
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Optional, get_args, get_origin
 
 import msgspec
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from reflectorcli.errors import InputError
 from reflectorcli.io.files import atomic_write, read_text
@@ -34,6 +33,9 @@ from reflectorcli.model.vocab import (
     StartCase,
 )
 from reflectorcli.units import MAX_COORD_M, json_float
+
+if TYPE_CHECKING:
+    from reflectorcli.geometry.neighbours import PointTree
 
 __all__ = [
     "MERGE_TOL",
@@ -106,9 +108,12 @@ class Layout:
         return {rid: k for k, rid in enumerate(self.ids)}
 
     @cached_property
-    def tree(self) -> cKDTree:
-        """KD-tree over reflector positions, for association and neighbour queries."""
-        return cKDTree(self.xy)
+    def tree(self) -> PointTree:
+        """Neighbour queries over reflector positions (the KD-tree's, without scipy.spatial: it
+        costs more to import than a layout takes)."""
+        from reflectorcli.geometry.neighbours import PointTree
+
+        return PointTree(self.xy)
 
     def counts_per_road(self) -> dict[str, int]:
         """Reflectors credited to each road (a shared reflector counts for the first road)."""
