@@ -2,6 +2,9 @@
 
     {"scans": [{"prior": [x, y, heading_deg], "detections": [[range_m, bearing_deg], ...]}, ...]}
 
+A scan whose ``prior`` is absent or ``null`` is to be localized globally (issue 25): its row of
+:attr:`ScanSet.priors` is NaN.
+
 :func:`load_scans` reads one into padded arrays (SI radians): decoded by msgspec into a typed
 schema, or, when that fails, read again value by value for located errors
 (``file:line: scans[3].detections[2]: ...``) on JSON syntax errors and wrong shapes.
@@ -39,8 +42,9 @@ COORD_LIMIT = MAX_COORD_M  # m or degrees
 
 @dataclass(frozen=True, eq=False)
 class ScanSet:
-    """Scans of a detection file: ``priors (S, 3)`` (heading in radians), ``ranges``/``bearings``
-    ``(S, N)`` padded with NaN (bearings in radians), ``counts (S,)`` detections per scan."""
+    """Scans of a detection file: ``priors (S, 3)`` (heading in radians; NaN rows for scans
+    without a prior), ``ranges``/``bearings`` ``(S, N)`` padded with NaN (bearings in radians),
+    ``counts (S,)`` detections per scan."""
 
     file: str
     priors: NDArray[np.float64]
@@ -50,6 +54,11 @@ class ScanSet:
 
     def __len__(self) -> int:
         return len(self.priors)
+
+    @property
+    def has_prior(self) -> NDArray[np.bool_]:
+        """Per scan: True when it has a prior (tracking), False when it is localized globally."""
+        return np.isfinite(self.priors).all(1)
 
 
 def _json_lines(text: str) -> dict[tuple[str | int, ...], int]:
@@ -145,8 +154,8 @@ _Number = Union[int, float]
 
 
 class _Scan(msgspec.Struct, forbid_unknown_fields=True, gc=False):  # numbers only: no cycles to collect
-    prior: tuple[_Number, _Number, _Number]
     detections: list[tuple[_Number, _Number]]
+    prior: Union[tuple[_Number, _Number, _Number], None] = None
 
 
 class _ScansFile(msgspec.Struct, forbid_unknown_fields=True):
@@ -157,8 +166,9 @@ _DECODER = msgspec.json.Decoder(_ScansFile)
 
 
 def _decode_typed(data: bytes) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]] | None:
-    """``(priors (S, 3) in degrees, detections (M, 2), counts (S,))`` of a SCANS.json decoded by
-    msgspec into :class:`_ScansFile`, the floats json.loads gives; None when it does not decode."""
+    """``(priors (S, 3) in degrees, NaN rows where absent or null; detections (M, 2), counts (S,))``
+    of a SCANS.json decoded by msgspec into :class:`_ScansFile`, the floats json.loads gives; None
+    when it does not decode."""
     try:
         scans = _DECODER.decode(data).scans
     except msgspec.MsgspecError:
@@ -166,7 +176,9 @@ def _decode_typed(data: bytes) -> tuple[NDArray[np.float64], NDArray[np.float64]
     chain = itertools.chain.from_iterable
     counts = np.fromiter(map(len, (s.detections for s in scans)), np.int64, len(scans))
     try:
-        priors = np.fromiter(chain(s.prior for s in scans), float, 3 * len(scans)).reshape(-1, 3)
+        nan3 = (math.nan, math.nan, math.nan)
+        priors = np.fromiter(chain(s.prior if s.prior is not None else nan3 for s in scans), float,
+                             3 * len(scans)).reshape(-1, 3)
         flat = np.fromiter(chain(chain(s.detections for s in scans)), float, 2 * int(counts.sum())).reshape(-1, 2)
     except OverflowError:  # an integer of 309+ digits: the second pass says which
         return None
@@ -185,9 +197,10 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
     if typed is not None:
         pdeg, flat, counts = typed
         # the checks of the json.loads path, at once; any failure goes there to be located
+        have = ~np.isnan(pdeg).all(1)  # scans without a prior: NaN rows, localized globally
         with np.errstate(invalid="ignore"):
-            fine = (np.isfinite(pdeg).all() and np.isfinite(flat).all() and bool((flat[:, 0] > 0).all())
-                    and bool((np.abs(pdeg) <= COORD_LIMIT).all()) and bool((np.abs(flat) <= COORD_LIMIT).all()))
+            fine = (np.isfinite(pdeg[have]).all() and np.isfinite(flat).all() and bool((flat[:, 0] > 0).all())
+                    and bool((np.abs(pdeg[have]) <= COORD_LIMIT).all()) and bool((np.abs(flat) <= COORD_LIMIT).all()))
         if fine:
             priors = pdeg.copy()
             priors[:, 2] = np.radians(pdeg[:, 2])  # the same product as math.radians
@@ -234,8 +247,8 @@ def load_scans(path: str | os.PathLike[str]) -> ScanSet:
                 problems.append(((*loc, key), f"unknown key '{key}'",
                                  f"did you mean '{guess}'?" if guess else "a scan has 'prior' and 'detections'"))
         pr = sc.get("prior")
-        if pr is None:
-            problems.append((loc, "missing 'prior'", "the dead-reckoned pose [x_m, y_m, heading_deg]"))
+        if pr is None:  # absent or null: localized globally
+            priors[k] = math.nan
         elif not (isinstance(pr, list) and len(pr) == 3 and all(_is_num(v) for v in pr)):
             problems.append(((*loc, "prior"), "'prior' must be three finite numbers [x_m, y_m, heading_deg]", None))
         elif max(abs(pr[0]), abs(pr[1]), abs(pr[2])) > COORD_LIMIT:

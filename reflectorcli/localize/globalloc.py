@@ -71,6 +71,8 @@ DISTINCT_RAD = math.radians(10.0)
 
 F = NDArray[np.float64]
 I64 = NDArray[np.int64]
+#: candidates ranked at once (bounds memory; a periodic layout is refused after the first chunk)
+_CHUNK = 8192
 
 
 @dataclass(frozen=True)
@@ -210,6 +212,8 @@ class GlobalLocalizer:
         if len(self.shapes) != len(xy):
             raise ValueError(f"{len(self.shapes)} shapes for {len(xy)} reflectors")
         self.parts: ConvexParts | None = None
+        self._obst_tree: Any = None
+        self._group_of: tuple[I64, I64] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         if len(obstacles):
             from reflectorcli.geometry.sight import convex_parts
 
@@ -257,26 +261,54 @@ class GlobalLocalizer:
         return self.loc.ids_of(np.asarray(used, np.int64))
 
     # ------------------------------------------------------------------ the sensing rule
-    def visible_from(self, pose: Sequence[float]) -> I64:
-        """Indices of the reflectors the sensing rule says the lidar at ``pose`` sees."""
+    def visible_from(self, pose: Sequence[float], among: I64 | None = None, *, skip: I64 | None = None) -> I64:
+        """Indices of the reflectors the sensing rule says the lidar at ``pose`` sees (rules 1-5);
+        with ``among``, only those of these indices (the others still hide); ``skip`` leaves those
+        indices out of the answer (fewer sight lines to test)."""
         if self.tree is None:
             return np.zeros(0, np.int64)
         x, y, h = float(pose[0]), float(pose[1]), float(pose[2])
         near = np.asarray(self.tree.query_ball_point((x, y), self.rule.reach + 1e-6), np.int64)
+        if among is not None:
+            near = np.intersect1d(near, among)
         if not len(near):
             return near
         near.sort()
-        sub = self.shapes.take(near)
-        sight: Any = None
-        if self.parts is not None:
-            from reflectorcli.geometry.sight import sightline_blocked
+        # rules 1-3 and 5 first; the line of sight (the costly one) only for what is left
+        code = visibility_reasons((x, y), h, self.shapes, self.rule, targets=near)
+        vis: I64 = near[code == 0]
+        if skip is not None and len(skip):
+            vis = np.setdiff1d(vis, skip)
+        if self.parts is not None and len(vis):
+            vis = vis[~self._blocked(np.array([x, y]), self.xy[vis])]
+        return vis
 
-            parts = self.parts
+    def _blocked(self, p: F, q: F) -> NDArray[np.bool_]:
+        """Whether an obstacle crosses each sight line ``p -> q[i]`` (as
+        :func:`reflectorcli.geometry.sight.sightline_blocked`, with the parts' tree built once)."""
+        import shapely
 
-            def sight(p: F, q: F) -> NDArray[np.bool_]:
-                return ~sightline_blocked(np.broadcast_to(p, q.shape), q, parts)
-        code = visibility_reasons((x, y), h, sub, self.rule, sight=sight)
-        out: I64 = near[code == 0]
+        from reflectorcli.geometry.sight import shadow_constraints
+
+        parts = self.parts
+        assert parts is not None
+        if self._obst_tree is None:
+            bb = parts.bbox
+            self._obst_tree = shapely.STRtree(shapely.box(bb[:, 0], bb[:, 1], bb[:, 2], bb[:, 3]))
+            self._group_of = parts.group_of()
+        out = np.zeros(len(q), dtype=bool)
+        pp = np.broadcast_to(p, q.shape)
+        lo, hi = np.minimum(pp, q), np.maximum(pp, q)
+        si, pi = self._obst_tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+        gidx, widx = self._group_of
+        for g, (verts, _) in enumerate(parts.groups):
+            sel = gidx[pi] == g
+            if not sel.any():
+                continue
+            s_g = si[sel]
+            a, c, ok = shadow_constraints(q[s_g], verts[widx[pi[sel]]])
+            inside = np.where(ok, np.einsum("bki,bi->bk", a, pp[s_g]) < c, True).all(axis=1)
+            out[s_g[inside]] = True
         return out
 
     # ------------------------------------------------------------------ one scan
@@ -307,18 +339,33 @@ class GlobalLocalizer:
             region = (float(near[0]), float(near[1]), float(near[2]),
                       1.0 if radius_m is None else float(radius_m),
                       math.radians(20.0) if heading_tol_rad is None else float(heading_tol_rad))
-        cand = self._candidates(px, py, var, region)
-        if cand is None or not len(cand[0]) or int(cand[1].max()) < 3:
+        pose = self._anchor_poses(px, py, var, region)
+        if not len(pose):
             return GlobalResult(False, None, None, None, (), "no_match", score={"candidates": 0.0})
-        pose, count, k_checked = cand
-        hyps, unbounded, n_distinct = self._verify(pose, count, r, b, pm, k_checked)
+        # in chunks: on a periodic layout the first chunk already holds look-alikes that explain
+        # the scan equally well, and the refusal needs no more
+        pool_p, pool_c = [], []
+        k_checked = 0
+        for s0 in range(0, len(pose), _CHUNK):
+            pc, cc, k_checked = self._rank(pose[s0: s0 + _CHUNK], px, py, var)
+            pool_p.append(pc)
+            pool_c.append(cc)
+            if len(pose) > _CHUNK and s0 + _CHUNK < len(pose):
+                pp, cp = np.concatenate(pool_p), np.concatenate(pool_c)
+                if len(cp) and int(cp.max()) >= 3:
+                    hyps, unbounded, n_distinct = self._verify(pp, cp, r, b, pm, k_checked)
+                    res = self._decide(hyps, n, unbounded, n_distinct, len(pose))
+                    if res.reason == "ambiguous":
+                        return res
+        pp, cp = np.concatenate(pool_p), np.concatenate(pool_c)
+        if not len(cp) or int(cp.max()) < 3:
+            return GlobalResult(False, None, None, None, (), "no_match", score={"candidates": float(len(pose))})
+        hyps, unbounded, n_distinct = self._verify(pp, cp, r, b, pm, k_checked)
         return self._decide(hyps, n, unbounded, n_distinct, len(pose))
 
     # ------------------------------------------------------------------ internals
-    def _candidates(self, px: F, py: F, var: F, region: tuple[float, float, float, float, float] | None,
-                    ) -> tuple[F, I64, int] | None:
-        """Candidate poses ``(C, 3)``, how many of the ranked detections each explains, and how
-        many detections were ranked."""
+    def _anchor_poses(self, px: F, py: F, var: F, region: tuple[float, float, float, float, float] | None) -> F:
+        """Candidate poses ``(C, 3)`` from the anchor pairs, rarest anchor first."""
         A = min(self.anchor_count, len(px))
         ia, ib = np.triu_indices(A, 1)
         dab = np.hypot(px[ia] - px[ib], py[ia] - py[ib])
@@ -336,9 +383,7 @@ class GlobalLocalizer:
             usedd.update((int(ia[k]), int(ib[k])))
             if len(anchors) == 3:
                 break
-        if not anchors:
-            return None
-        poses = []
+        poses = [np.zeros((0, 3))]
         for k in anchors:
             sl = slice(int(lo[k]), int(hi[k]))
             qi, qj = self.pair_i[sl], self.pair_j[sl]
@@ -347,48 +392,59 @@ class GlobalLocalizer:
             qa = np.concatenate([qi, qj])
             qb = np.concatenate([qj, qi])
             ax, ay = self.xy[qa, 0], self.xy[qa, 1]
-            th = np.arctan2(self.xy[qb, 1] - ay, self.xy[qb, 0] - ax) - math.atan2(py[c] - py[a], px[c] - px[a])
+            bx, by = self.xy[qb, 0], self.xy[qb, 1]
+            th = np.arctan2(by - ay, bx - ax) - math.atan2(py[c] - py[a], px[c] - px[a])
             cs, sn = np.cos(th), np.sin(th)
             # the anchor's midpoint maps to the pair's midpoint (halves the position error)
             mx, my = 0.5 * (px[a] + px[c]), 0.5 * (py[a] + py[c])
-            qx = 0.5 * (ax + self.xy[qb, 0])
-            qy = 0.5 * (ay + self.xy[qb, 1])
-            tx = qx - (cs * mx - sn * my)
-            ty = qy - (sn * mx + cs * my)
+            tx = 0.5 * (ax + bx) - (cs * mx - sn * my)
+            ty = 0.5 * (ay + by) - (sn * mx + cs * my)
             p = np.stack([tx, ty, wrap_angle(th)], 1)
             if region is not None:
                 x0, y0, h0, rad, htol = region
                 keep = (np.hypot(tx - x0, ty - y0) <= rad) & (np.abs(wrap_angle(p[:, 2] - h0)) <= htol)
                 p = p[keep]
             poses.append(p)
-        pose = np.concatenate(poses)
-        if not len(pose):
-            return pose, np.zeros(0, np.int64), 0
+        return np.concatenate(poses)
+
+    def _rank(self, pose: F, px: F, py: F, var: F) -> tuple[F, I64, int]:
+        """The candidates still in the race, how many of the ranked detections each explains, and
+        how many detections were ranked. A cascade over the nearest ``check_count`` detections
+        (a candidate is dropped at its third unexplained one), then the rest (up to 48) at once
+        for the survivors within three of the best."""
+        A = min(self.anchor_count, len(px))
         # gate: the detection's noise plus the heading error a two-point pose leaves (~sigma/d)
         vmax = float(var[:A].max())
-        hvar = 2.0 * vmax
+        g = np.minimum(4.0 * np.sqrt(var + (px**2 + py**2) * 2.0 * vmax + vmax) + 0.01, self.gate_max)
         assert self.raster is not None
         raster = self.raster
-
-        def hits(pz: F, k0: int, k1: int) -> I64:
-            cs, sn = np.cos(pz[:, 2])[:, None], np.sin(pz[:, 2])[:, None]
-            kx, ky = px[None, k0:k1], py[None, k0:k1]
-            mx = pz[:, 0, None] + cs * kx - sn * ky
-            my = pz[:, 1, None] + sn * kx + cs * ky
-            g = np.minimum(4.0 * np.sqrt(var[k0:k1] + (px[k0:k1] ** 2 + py[k0:k1] ** 2) * hvar + vmax) + 0.01,
-                           self.gate_max)
-            h, _ = raster.nearest(mx, my, np.broadcast_to(g[None, :], mx.shape))
-            c: I64 = (h >= 0).sum(1).astype(np.int64)
-            return c
-
-        # two stages: the nearest detections for all candidates, the rest for those still in the race
         K1 = min(self.check_count, len(px))
-        count = hits(pose, 0, K1)
+        alive = np.arange(len(pose))
+        fails = np.zeros(len(pose), np.int64)
+        cs, sn = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        for k in range(K1):
+            if not len(alive):
+                break
+            c, s = cs[alive], sn[alive]
+            mx = pose[alive, 0] + c * px[k] - s * py[k]
+            my = pose[alive, 1] + s * px[k] + c * py[k]
+            h, _ = raster.nearest(mx, my, np.full(len(alive), g[k]))
+            fails[alive] += h < 0
+            alive = alive[fails[alive] <= 2]
+        count = K1 - fails[alive]
+        pose = pose[alive]
         K2 = min(len(px), 48)
-        if K2 > K1:
+        if K2 > K1 and len(alive):
             keep = np.flatnonzero(count >= count.max() - 3)
-            pose, count = pose[keep], count[keep] + hits(pose[keep], K1, K2)
-        return pose, count, max(K1, K2)
+            pose, count = pose[keep], count[keep]
+            c, s = cs[alive[keep], None], sn[alive[keep], None]
+            kx, ky = px[None, K1:K2], py[None, K1:K2]
+            mx = pose[:, 0, None] + c * kx - s * ky
+            my = pose[:, 1, None] + s * kx + c * ky
+            h, _ = raster.nearest(mx, my, np.broadcast_to(g[None, K1:K2], mx.shape))
+            count = count + (h >= 0).sum(1)
+        out: I64 = count.astype(np.int64)
+        return pose, out, max(K1, K2)
 
     def _verify(self, pose: F, count: I64, r: F, b: F, pm: float, k_checked: int,
                 ) -> tuple[list[Hypothesis], bool, int]:
@@ -403,16 +459,18 @@ class GlobalLocalizer:
         """
         order = np.lexsort((np.arange(len(count)), -count))
         # distinct contenders: the first (best-ranked) candidate of each 0.25 m x 10 deg cell
-        q = np.stack([np.floor(pose[order, 0] / DISTINCT_M), np.floor(pose[order, 1] / DISTINCT_M),
-                      np.floor((pose[order, 2] + math.pi) / DISTINCT_RAD)], 1).astype(np.int64)
-        _, first = np.unique(q, axis=0, return_index=True)
+        qx = np.floor(pose[order, 0] / DISTINCT_M).astype(np.int64)
+        qy = np.floor(pose[order, 1] / DISTINCT_M).astype(np.int64)
+        qh = np.floor((pose[order, 2] + math.pi) / DISTINCT_RAD).astype(np.int64)
+        key = (qx * 1_000_003 + qy) * 64 + qh
+        _, first = np.unique(key, return_index=True)
         reps = order[np.sort(first)]
         with np.errstate(invalid="ignore"):
             valid = np.isfinite(r) & np.isfinite(b) & (r >= self.min_range) & (r <= self.max_range)
         n_valid = int(valid.sum())
         lq, lf = math.log(1 - pm), FALSE_LOGP
         hyps: list[Hypothesis] = []
-        pos, batch = 0, self.max_verify
+        pos, batch = 0, 4
         unbounded = False
         while pos < len(reps):
             good = [h for h in hyps if _explains(h, n_valid)]
@@ -425,12 +483,14 @@ class GlobalLocalizer:
                 if len(good) >= 2 and good[0].loglik - good[1].loglik < MARGIN and not _same(good[0].pose, good[1].pose):
                     unbounded = pos < len(reps)
                     break
-            if pos >= 4 * self.max_verify:
+            if pos >= self.max_verify * 8:
                 unbounded = True
                 break
             sel = reps[pos: pos + batch]
             pos += len(sel)
-            hyps += self._score(pose[sel], r, b, count[sel], n_valid, pm)
+            batch = min(2 * batch, 4 * self.max_verify)
+            floor = good[0].loglik - MARGIN if good else -math.inf
+            hyps += self._score(pose[sel], r, b, count[sel], n_valid, pm, floor)
             hyps.sort(key=lambda h: -h.loglik)
             merged: list[Hypothesis] = []
             for h in hyps:  # hypotheses that refined onto the same pose: keep the better
@@ -439,13 +499,16 @@ class GlobalLocalizer:
             hyps = merged
         return hyps, unbounded, len(reps)
 
-    def _score(self, priors: F, r: F, b: F, count: I64, n_valid: int, pm: float) -> list[Hypothesis]:
+    def _score(self, priors: F, r: F, b: F, count: I64, n_valid: int, pm: float,
+               floor: float) -> list[Hypothesis]:
         """Refine candidate poses (association + weighted least squares) and score them under the
-        sensing rule."""
+        sensing rule. The missed reflectors (the sensing rule's costly part) are only counted for
+        hypotheses that could still score above ``floor`` without them."""
         S = len(priors)
         rr = np.broadcast_to(r[None, :], (S, len(r)))
         bb = np.broadcast_to(b[None, :], (S, len(b)))
         fb = self.loc.locate_batch(priors, rr, bb)
+        lq, lm = math.log(1 - pm), math.log(pm)
         out: list[Hypothesis] = []
         for k in range(S):
             f = fb.fix(k)
@@ -453,18 +516,23 @@ class GlobalLocalizer:
                 # nothing refined: the raw candidate, scored by its ranking count alone, far down
                 m = int(count[k])
                 p0 = priors[k]
-                ll = m * math.log(1 - pm) + (n_valid - m) * FALSE_LOGP - 50.0
+                ll = m * lq + (n_valid - m) * FALSE_LOGP - 50.0
                 out.append(Hypothesis((float(p0[0]), float(p0[1]), float(p0[2])), ll, m, 0, n_valid - m,
                                       math.nan, ()))
                 continue
             p = (float(f.x), float(f.y), float(wrap_angle(f.heading)))
-            vis = self.visible_from(p)
-            missed = int(np.setdiff1d(vis, f.used).size)
             m = len(f.used)
             false = n_valid - m
-            ll = -0.5 * f.chi2 + m * math.log(1 - pm) + missed * math.log(pm) + false * FALSE_LOGP
-            out.append(Hypothesis(p, ll, m, missed, false, float(f.chi2), tuple(int(u) for u in f.used),
-                                  f.cov.copy(), float(f.std_m)))
+            ll = -0.5 * f.chi2 + m * lq + false * FALSE_LOGP
+            missed = -1  # not counted: the hypothesis is out of the race anyway
+            if ll >= floor:
+                missed = len(self.visible_from(p, skip=f.used))
+                ll += missed * lm
+            h = Hypothesis(p, ll, m, missed, false, float(f.chi2), tuple(int(u) for u in f.used),
+                           f.cov.copy(), float(f.std_m))
+            if _explains(h, n_valid):
+                floor = max(floor, ll - MARGIN)
+            out.append(h)
         return out
 
     def _decide(self, hyps: list[Hypothesis], n: int, unbounded: bool, n_distinct: int, n_cand: int) -> GlobalResult:
@@ -538,3 +606,26 @@ def simulate_scan(gl: GlobalLocalizer, pose: Sequence[float], rng: np.random.Gen
     return simulate_detections(gl.xy, pose, rng, range_std_m=gl.range_std, bearing_std_rad=gl.bearing_std,
                                max_range_m=gl.rule.reach, min_range_m=max(gl.min_range, 0.1),
                                miss_prob=miss_prob, n_false=n_false, visible=vis)
+
+
+def topology_of(source: str | Any, layout: Layout) -> Topology | None:
+    """The map behind a ``locate``/``scan`` reflector source (a map file, or a layout file naming
+    its map), for the sensing rule's shapes and obstacles; None when there is none to read."""
+    from pathlib import Path
+
+    from reflectorcli.errors import InputError
+    from reflectorcli.model.topology import load_map
+
+    p = Path(source)
+    try:
+        head = p.read_text(encoding="utf-8", errors="replace")[:4096]
+    except OSError:
+        return None
+    try:
+        if "kind: reflectorcli/layout" not in head and "roads" in head:
+            return load_map(p)
+        if layout.map_path is not None:
+            return load_map(layout.map_path)
+    except InputError:
+        return None
+    return None

@@ -15,10 +15,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from reflectorcli.io.scans import ScanSet
+from reflectorcli.localize.globalloc import GlobalResult
 from reflectorcli.localize.localizer import REASONS, FixBatch, Localizer
 from reflectorcli.units import json_float
 
-__all__ = ["CHUNK", "locate_scan_set", "fix_json", "locate_json"]
+__all__ = ["CHUNK", "locate_scan_set", "fix_json", "global_fix_json", "locate_json"]
 
 
 def locate_scan_set(loc: Localizer, scans: ScanSet) -> list[FixBatch]:
@@ -43,8 +44,8 @@ def _g6(v: float) -> float | None:
     return None if not math.isfinite(v) else float(f"{v:.6g}")
 
 
-def fix_json(fix: Any, ids_of: Any) -> dict[str, Any]:
-    """One ``locate --json`` fix object (CONTRACT.md), plus ``chi2``/``dof``."""
+def fix_json(fix: Any, ids_of: Any, mode: str = "tracking") -> dict[str, Any]:
+    """One ``locate --json`` fix object (CONTRACT.md), plus ``chi2``/``dof`` and ``mode``."""
     ok = bool(fix.ok)
     return {
         "ok": ok,
@@ -57,11 +58,39 @@ def fix_json(fix: Any, ids_of: Any) -> dict[str, Any]:
         "reason": fix.reason,
         "chi2": _g6(fix.chi2) if math.isfinite(fix.chi2) else None,
         "dof": int(fix.dof),
+        "mode": mode,
     }
 
 
+def global_fix_json(res: GlobalResult, n_det: int, ids_of: Any) -> dict[str, Any]:
+    """A global localization's ``locate --json`` fix object: :func:`fix_json`'s keys with
+    ``mode: "global"``, ``reason`` one of ``"ambiguous"``, ``"no_match"``, ``"too_few"`` (``""``
+    when ok) and, when ambiguous, ``alike: [[x, y, heading_deg], ...]`` best first."""
+    ok = bool(res.ok)
+    best = res.hypotheses[0] if ok and res.hypotheses else None
+    pose = res.pose if ok and res.pose is not None else (math.nan, math.nan, math.nan)
+    chi2 = best.chi2 if best is not None else math.nan
+    out: dict[str, Any] = {
+        "ok": ok,
+        "x": _r6(pose[0]) if ok else None,
+        "y": _r6(pose[1]) if ok else None,
+        "heading_deg": _r6(math.degrees(pose[2])) if ok else None,
+        "std_m": _g6(res.std_m) if ok and res.std_m is not None else None,
+        "used": ids_of(list(res.used)),
+        "rejected": int(n_det - len(res.used)),
+        "reason": res.reason or "",
+        "chi2": _g6(chi2) if math.isfinite(chi2) else None,
+        "dof": max(2 * len(res.used) - 3, 0),
+        "mode": "global",
+    }
+    if res.reason == "ambiguous":
+        out["alike"] = [[_r6(x), _r6(y), _r6(math.degrees(h))] for x, y, h in res.alike]
+    return out
+
+
 class _FixOut(msgspec.Struct):
-    """One fix as ``locate --json`` writes it: :func:`fix_json`'s keys, in its order."""
+    """One fix as ``locate --json`` writes it: :func:`fix_json`'s keys, in its order (``alike``
+    only where set)."""
 
     ok: bool
     x: float | msgspec.Raw | None
@@ -73,6 +102,8 @@ class _FixOut(msgspec.Struct):
     reason: str
     chi2: float | msgspec.Raw | None
     dof: int
+    mode: str
+    alike: list[list[float | msgspec.Raw | None]] | msgspec.UnsetType = msgspec.UNSET
 
 
 class _Fixes(msgspec.Struct):
@@ -103,7 +134,8 @@ def _numbers(a: NDArray[np.float64], digits: int | None) -> list[Any]:
     return values
 
 
-def locate_json(batches: Sequence[FixBatch], ids_of: Any) -> str:
+def locate_json(batches: Sequence[FixBatch], ids_of: Any,
+                global_fixes: dict[int, dict[str, Any]] | None = None) -> str:
     """The ``locate --json`` document of the fixes of ``batches``, byte for byte
     ``json.dumps({"fixes": [fix_json(f, ids_of) for f in fixes]}, ensure_ascii=False) + "\\n"``,
     built from the batches' arrays and encoded by msgspec.
@@ -114,6 +146,8 @@ def locate_json(batches: Sequence[FixBatch], ids_of: Any) -> str:
         Fixes of consecutive batches of scans (:func:`locate_scan_set`).
     ids_of : callable
         Reflector indices -> ids (:meth:`~reflectorcli.localize.Localizer.ids_of`).
+    global_fixes : dict, optional
+        Scan index -> :func:`global_fix_json` object, written in place of the batch's entry.
 
     Returns
     -------
@@ -140,6 +174,15 @@ def locate_json(batches: Sequence[FixBatch], ids_of: Any) -> str:
         x, y, h = (_numbers(pose[:, k], 6) for k in range(3))
         std = _numbers(np.where(fb.ok, fb.std_m, np.nan), None)
         fixes += map(_FixOut, fb.ok.tolist(), x, y, h, std, used, fb.rejected.tolist(),
-                     [REASONS[c] for c in fb.code.tolist()], _numbers(fb.chi2, None), fb.dof.tolist())
+                     [REASONS[c] for c in fb.code.tolist()], _numbers(fb.chi2, None), fb.dof.tolist(),
+                     ["tracking"] * len(fb))
+    for k, g in (global_fixes or {}).items():
+        num = {key: _numbers(np.array([g[key]], float), 6 if key in ("x", "y", "heading_deg") else None)[0]
+               for key in ("x", "y", "heading_deg", "std_m", "chi2")}
+        alike: Any = msgspec.UNSET
+        if "alike" in g:
+            alike = [_numbers(np.array(a, float), 6) for a in g["alike"]]
+        fixes[k] = _FixOut(g["ok"], num["x"], num["y"], num["heading_deg"], num["std_m"], g["used"],
+                           g["rejected"], g["reason"], num["chi2"], g["dof"], "global", alike)
     # msgspec writes no spaces; format(indent=0) puts json.dumps's ", " and ": " in
     return msgspec.json.format(_ENCODER.encode(_Fixes(fixes)), indent=0).decode() + "\n"

@@ -34,8 +34,12 @@ def test_periodic_row_is_ambiguous():
     res = gl.localize(r, b)
     assert not res.ok and res.reason == "ambiguous"
     assert len(res.alike) >= 2
-    # the look-alikes are the row shifted by whole spacings (and turned round)
-    assert any(math.hypot(p[0] - truth[0], p[1]) < 0.1 for p in res.alike)
+    # the look-alikes are the scene shifted by whole spacings (or turned round about a pole pair)
+    for x, y, h in res.alike:
+        assert abs(y) < 0.05
+        turned = abs(math.remainder(h - math.pi, 2 * math.pi)) < 0.05
+        assert turned or abs(math.remainder(h, 2 * math.pi)) < 0.05
+        assert abs(math.remainder((x if not turned else -x) - truth[0], 1.0)) < 0.05
 
 
 def test_one_moved_reflector_makes_it_unique_near_it():
