@@ -47,14 +47,22 @@ def scan_cmd(
     map_file: Annotated[Optional[Path], typer.Option("--map", help="Map file: locate every frame against its layout.")] = None,
     layout_file: Annotated[Optional[Path], typer.Option("--layout", help="Layout file to locate against (instead of --map).")] = None,
     prior: Annotated[Optional[str], typer.Option(
-        "--prior", metavar="X,Y,HEADING_DEG", help="Lidar pose before the first frame (needed with --map/--layout); "
-                                                   "later frames start from the previous fix.")] = None,
+        "--prior", metavar="X,Y,HEADING_DEG", help="Lidar pose before the first frame (with --map/--layout); "
+                                                   "without it the track starts from the bag's first map -> odom, "
+                                                   "else globally.")] = None,
+    miss_prob: Annotated[float, typer.Option(
+        "--miss-prob", min=0.0, max=0.5, help="Share of visible reflectors the lidar misses, for the global "
+                                              "check (a miss then costs less than a look-alike's doubt).")] = 0.05,
     json_out: Annotated[bool, typer.Option("--json", help="Print one JSON object instead of a table.")] = False,
     max_rows: Annotated[int, typer.Option("--rows", min=1, help="Rows of the table (without --json).")] = 30,
 ) -> None:
     """Find reflectors in a real lidar log: intensity threshold (given or chosen from the data),
     clusters of neighbouring beams, centre of a cylinder of known radius (range to the centre,
-    not the surface). With --map or --layout and --prior, also fix the pose in every frame.
+    not the surface). With --map or --layout, also track the lidar's pose through the log as
+    an AGV would: odometry (/odom, /tf) between frames when the bag has it, a start from --prior,
+    the first map -> odom or a global localization, global localization whenever tracking is
+    refused, and no fix kept that the global check finds ambiguous (poses in --json, a summary
+    table). With --prior, --json also keeps "fixes": each frame fixed from the previous fix.
 
     Example:
 
@@ -69,26 +77,48 @@ def scan_cmd(
         if map_file is not None and layout_file is not None:
             raise UsageError("give --map or --layout, not both")
         locate_against = map_file or layout_file
-        if locate_against is not None and prior is None:
-            raise UsageError("--map/--layout needs --prior x,y,heading_deg", hint="e.g. --prior 0,0,90")
         if prior is not None and locate_against is None:
             raise UsageError("--prior needs --map or --layout to locate against")
         pose0 = parse_prior(prior) if prior is not None else None
-        loc = lay = None
+        loc = tloc = gl = lay = None
         if locate_against is not None:
             from reflectorcli.localize.localizer import Localizer
             from reflectorcli.planning.placement import load_reflector_source
+
+            from reflectorcli.localize.globalloc import GlobalLocalizer, topology_of
 
             lay, lidar, warning = load_reflector_source(locate_against)
             if warning:
                 err.print(warning, markup=False)
             loc = Localizer.from_layout(lay, lidar)
+            # the tracker's own localizers: with the edge filter (beams extracted from a real sweep
+            # return biased centres for poles partly behind nearer ones)
+            tloc = Localizer.from_layout(lay, lidar, edge_filter=True)
+            gl = GlobalLocalizer.from_layout(lay, lidar, topo=topology_of(locate_against, lay), edge_filter=True)
         radius = radius_m if radius_m is not None else (lay.diameter / 2 if lay is not None else DEFAULT_RADIUS_M)
         frames = read_log(log, topic=topic)
         res = scan_log(frames, radius=radius, threshold=threshold)
         for w in res.warnings:
             err.print(f"warning: {w}", markup=False)
         fixes: list[dict[str, Any]] = []
+        poses: list[Any] = []
+        if loc is not None and tloc is not None and gl is not None:
+            from reflectorcli.io.lidarlog import read_motion
+            from reflectorcli.localize.track import track
+
+            motion = read_motion(log)
+            odom = mo0 = None
+            mount = (0.0, 0.0, 0.0)
+            times = np.array([fr.t for fr in frames], float)
+            if motion is not None:
+                if len(motion.odom_t):
+                    odom = motion.odom_at(times)
+                if len(motion.map_odom_t):
+                    mo0 = tuple(float(v) for v in motion.map_odom[0])
+                if motion.mount is not None:
+                    mount = motion.mount
+            poses = track(tloc, gl, [(d.ranges, d.bearings) for d in res.detections], times, odom=odom,
+                          mount=mount, prior=pose0, map_odom=mo0, miss_prob=miss_prob)  # type: ignore[arg-type]
         if loc is not None and pose0 is not None:
             from reflectorcli.localize.output import fix_json
 
@@ -116,6 +146,14 @@ def scan_cmd(
             }
             if fixes:
                 obj["fixes"] = fixes
+            if loc is not None:
+                obj["poses"] = [
+                    {"frame": p.frame, "t": _r6(p.t), "ok": p.ok,
+                     "x": _r6(p.pose[0]) if p.pose else None, "y": _r6(p.pose[1]) if p.pose else None,
+                     "heading_deg": _r6(math.degrees(p.pose[2])) if p.pose else None,
+                     "std_m": float(f"{p.std_m:.6g}") if p.std_m is not None and math.isfinite(p.std_m) else None,
+                     "mode": p.mode, "reason": p.reason}
+                    for p in poses]
             emit_json(obj)
             return
         from rich.table import Table
@@ -142,6 +180,19 @@ def scan_cmd(
             one = [d.ranges[int(np.argmax(d.hits))] for d in res.detections if len(d)]
             out.print(f"strongest reflector per frame: median range {np.median(one):.4f} m, "
                       f"spread (IQR) {np.subtract(*np.percentile(one, [75, 25])) * 1e3:.1f} mm")
-        if fixes:
-            ok = sum(f["ok"] for f in fixes)
-            out.print(f"located {ok:,} of {len(fixes):,} frames against {locate_against}")
+        if loc is not None:
+            from collections import Counter
+
+            n_track = sum(1 for p in poses if p.ok and p.mode == "tracking")
+            n_glob = sum(1 for p in poses if p.ok and p.mode == "global")
+            why = Counter(p.reason or "" for p in poses if not p.ok)
+            summary = Table(title=f"tracked against {locate_against}: {n_track + n_glob:,} of {len(poses):,} frames "
+                                  f"located", title_justify="left", show_edge=False)
+            summary.add_column("frames", justify="right")
+            summary.add_column("how")
+            summary.add_row(f"{n_track:,}", "tracking (odometry + association)" if odom is not None
+                            else "tracking (from the previous fix)")
+            summary.add_row(f"{n_glob:,}", "global localization")
+            for r_, n_ in sorted(why.items(), key=lambda kv: (-kv[1], kv[0])):
+                summary.add_row(f"{n_:,}", f"refused: {r_}")
+            out.print(summary)

@@ -28,6 +28,8 @@ from reflectorcli.io.files import check_size, read_text
 __all__ = [
     "CSV_COLUMNS",
     "LaserFrame",
+    "Motion",
+    "read_motion",
     "read_log",
     "read_bag",
     "read_csv",
@@ -51,6 +53,95 @@ class LaserFrame:
     intensities: NDArray[np.float64]
     range_min: float = 0.0
     range_max: float = math.inf
+
+
+@dataclass(frozen=True, eq=False)
+class Motion:
+    """How a recording says the AGV moved (issue 25): ``odom_pose (M, 3)`` the base's pose
+    ``x, y, heading`` in the ``odom`` frame at ``odom_t`` (from ``/odom``, else the ``odom ->
+    base_link`` transforms of ``/tf``); ``map_odom (K, 3)`` the ``map -> odom`` transforms of
+    ``/tf`` at ``map_odom_t``; ``mount`` the lidar in the base frame (``base_link -> laser`` of
+    ``/tf_static``: x, y, heading), or None when the bag has none."""
+
+    odom_t: NDArray[np.float64]
+    odom_pose: NDArray[np.float64]
+    map_odom_t: NDArray[np.float64]
+    map_odom: NDArray[np.float64]
+    mount: tuple[float, float, float] | None
+
+    def odom_at(self, t: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The base's odom pose at times ``t`` (linear in x, y and the unwrapped heading; held
+        before the first and after the last message); NaN rows when there is no odometry."""
+        t = np.asarray(t, float)
+        if not len(self.odom_t):
+            return np.full((len(t), 3), np.nan)
+        h = np.unwrap(self.odom_pose[:, 2])
+        out = np.stack([np.interp(t, self.odom_t, self.odom_pose[:, 0]),
+                        np.interp(t, self.odom_t, self.odom_pose[:, 1]),
+                        np.interp(t, self.odom_t, h)], 1)
+        out[:, 2] = (out[:, 2] + math.pi) % (2 * math.pi) - math.pi
+        return out
+
+
+def _yaw(q: Any) -> float:
+    """Heading of a quaternion (rotation about z)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def read_motion(path: str | os.PathLike[str]) -> Motion | None:
+    """The odometry and transforms of a bag (:class:`Motion`); None for a CSV log or a bag with
+    neither ``/odom`` nor ``/tf``. Damaged messages raise :class:`InputError`."""
+    p = Path(path)
+    if p.suffix.lower() == ".csv" or not (p.suffix == ".bag" or _ros2_bag_dir(p) is not None):
+        return None
+    from rosbags.highlevel import AnyReader
+
+    bag = _ros2_bag_dir(p) or p
+    odom: list[tuple[float, float, float, float]] = []
+    tf_odom: list[tuple[float, float, float, float]] = []
+    map_odom: list[tuple[float, float, float, float]] = []
+    mount: tuple[float, float, float] | None = None
+    try:
+        with AnyReader([bag]) as reader:
+            conns = [c for c in reader.connections
+                     if (c.topic == "/odom" and c.msgtype == "nav_msgs/msg/Odometry")
+                     or (c.topic in ("/tf", "/tf_static") and c.msgtype == "tf2_msgs/msg/TFMessage")]
+            if not any(c.topic in ("/odom", "/tf") for c in conns):
+                return None
+            for conn, stamp, raw in reader.messages(connections=conns):
+                m: Any = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == "/odom":
+                    hs = m.header.stamp
+                    t = hs.sec + hs.nanosec * 1e-9 if (hs.sec or hs.nanosec) else stamp * 1e-9
+                    pp = m.pose.pose
+                    odom.append((float(t), float(pp.position.x), float(pp.position.y), _yaw(pp.orientation)))
+                    continue
+                for tr in m.transforms:
+                    hs = tr.header.stamp
+                    t = hs.sec + hs.nanosec * 1e-9 if (hs.sec or hs.nanosec) else stamp * 1e-9
+                    v, q = tr.transform.translation, tr.transform.rotation
+                    row = (float(t), float(v.x), float(v.y), _yaw(q))
+                    parent, child = tr.header.frame_id.lstrip("/"), tr.child_frame_id.lstrip("/")
+                    if conn.topic == "/tf_static":
+                        if parent == "base_link" and child in ("laser", "lidar", "base_laser", "scan"):
+                            mount = row[1:]
+                    elif parent == "map" and child == "odom":
+                        map_odom.append(row)
+                    elif parent == "odom" and child == "base_link":
+                        tf_odom.append(row)
+    except InputError:
+        raise
+    except Exception as exc:  # rosbags raises its own error types for damaged bags
+        raise InputError.single(str(p), f"cannot read the bag's odometry: {type(exc).__name__}: {exc}",
+                                hint="is it a complete ROS 1 .bag or ROS 2 bag directory?") from None
+    src = odom or tf_odom
+
+    def arr(rows: list[tuple[float, float, float, float]]) -> NDArray[np.float64]:
+        a = np.array(rows, float).reshape(-1, 4)
+        return a[np.argsort(a[:, 0], kind="stable")]
+
+    o, mo = arr(src), arr(map_odom)
+    return Motion(o[:, 0].copy(), o[:, 1:].copy(), mo[:, 0].copy(), mo[:, 1:].copy(), mount)
 
 
 def _ros2_bag_dir(path: Path) -> Path | None:
