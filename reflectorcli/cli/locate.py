@@ -113,7 +113,7 @@ def locate_cmd(
         tab = Table(title=f"{S:,} scans · {n_ok:,} fixed · {S - n_ok:,} refused · "
                           f"{len(lay):,} reflectors · {(t2 - t1) * 1e3:.1f} ms to fix (load {(t1 - t0) * 1e3:.0f} ms)",
                     title_justify="left", show_edge=False)
-        cols = ("scan", "ok", "x m", "y m", "heading °", "std mm", "used", "rejected", "reason")
+        cols: tuple[str, ...] = ("scan", "ok", "x m", "y m", "heading °", "std mm", "used", "rejected", "reason")
         if len(glob):
             cols = (*cols, "mode")
         for col in cols:

@@ -58,7 +58,8 @@ class ScanSet:
     @property
     def has_prior(self) -> NDArray[np.bool_]:
         """Per scan: True when it has a prior (tracking), False when it is localized globally."""
-        return np.isfinite(self.priors).all(1)
+        out: NDArray[np.bool_] = np.isfinite(self.priors).all(1)
+        return out
 
 
 def _json_lines(text: str) -> dict[tuple[str | int, ...], int]:

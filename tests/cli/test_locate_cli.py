@@ -256,7 +256,6 @@ def test_scan_located_on_a_map(tmp_path, paper):
 
 
 @pytest.mark.parametrize("args, message", [
-    (("--map", PAPER), "--map/--layout needs --prior"),
     (("--prior", "1,2,3"), "--prior needs --map"),
     (("--map", PAPER, "--prior", "1,2"), "--prior must be x,y,heading_deg"),
 ])
@@ -289,3 +288,53 @@ def test_edge_filter_leaves_out_detections_behind_nearer_ones(tmp_path, paper):
     assert plain["rejected"] == 0 and filt["rejected"] > 0
     assert len(filt["used"]) == len(plain["used"]) - filt["rejected"]
     assert filt["x"] == pytest.approx(x, abs=1e-6) and filt["y"] == pytest.approx(y, abs=1e-6)
+
+
+def test_locate_without_prior_is_global(tmp_path, paper):
+    """A scan with "prior": null or without "prior" is localized globally: mode "global"; on the
+    paper map's periodic rows it is refused as ambiguous with its look-alike poses."""
+    _, lay = paper
+    x, y, h = 5.3, 0.1, 0.0
+    dets = scan_of(lay, (x, y, h))
+    p = write_scans(tmp_path, [{"prior": None, "detections": dets}, {"detections": dets},
+                               {"prior": [x + 0.02, y - 0.01, 0.5], "detections": dets}])
+    res = run_cli("locate", PAPER, p, "--json")
+    assert res.exit_code in (0, 1), res.stderr
+    fixes = res.json()["fixes"]
+    assert [f["mode"] for f in fixes] == ["global", "global", "tracking"]
+    assert fixes[2]["ok"]
+    for f in fixes[:2]:
+        assert set(f) >= {"ok", "x", "y", "heading_deg", "std_m", "used", "rejected", "reason", "chi2", "dof"}
+        if f["ok"]:
+            assert f["x"] == pytest.approx(x, abs=0.05) and f["y"] == pytest.approx(y, abs=0.05)
+        else:
+            assert f["reason"] in ("ambiguous", "no_match", "too_few")
+            if f["reason"] == "ambiguous":
+                assert len(f["alike"]) >= 2 and all(len(a) == 3 for a in f["alike"])
+    table = run_cli("locate", PAPER, p)
+    assert "global: 2 scans without a prior" in table.stdout
+    assert "mode" in table.stdout
+
+
+def test_scan_on_a_map_without_prior_gives_poses(tmp_path, paper):
+    _, lay = paper
+    pose = np.array([5.3, 0.1, 0.0])
+    rel = lay.xy[np.hypot(*(lay.xy - pose[:2]).T) < 4.0] - pose[:2]
+    frames = [synth_frame([tuple(c) for c in rel], radius=0.04, wall=20.0) for _ in range(2)]
+    csv = tmp_path / "s.csv"
+    rows = [f"{k},{math.degrees(a):.6f},{x:.6f},{v:.0f}" for k, (r, i) in enumerate(frames)
+            for a, x, v in zip(ANGLES, r, i)]
+    csv.write_text("frame,angle_deg,range_m,intensity\n" + "\n".join(rows) + "\n")
+    res = run_cli("scan", csv, "--map", PAPER, "--json")
+    assert res.exit_code == 0, res.stderr
+    obj = res.json()
+    assert "fixes" not in obj
+    assert [p["frame"] for p in obj["poses"]] == [0, 1]
+    for p in obj["poses"]:
+        assert set(p) == {"frame", "t", "ok", "x", "y", "heading_deg", "std_m", "mode", "reason"}
+        if p["ok"]:  # a unique answer must be the truth
+            assert p["x"] == pytest.approx(5.3, abs=0.05) and p["y"] == pytest.approx(0.1, abs=0.05)
+        else:
+            assert p["reason"] and p["mode"] == "global"
+    table = run_cli("scan", csv, "--map", PAPER)
+    assert "tracked against" in table.stdout and "global localization" in table.stdout
