@@ -10,7 +10,8 @@ it is further than 0.1 m or 2 deg from the truth; it must be 0 on every layout.
 Layouts: the paper rule of every example map, and any layout file given on the command line (its
 reflectors; roads and lidar from the map it names), e.g. the unique layouts of
 ``optimize --unique``. The median time per scan (in process, after the tables are built) is the
-speed figure; the goal is 20 ms on the distribution centre.
+speed figure (wall clock, and the process's CPU time, which a loaded machine does not inflate);
+the goal is 20 ms on the distribution centre.
 
 Run: .venv/bin/python benchmarks/bench_global.py [--scans 60] [--miss 0.03] [--false 1] [LAYOUT ...]
 """
@@ -45,13 +46,14 @@ def measure(name: str, topo, lay, n: int, miss: float, n_false: int, seed: int) 
     rng = np.random.default_rng(seed)
     pick = rng.choice(len(poses), min(n, len(poses)), replace=False)
     out = {"correct": 0, "ambiguous": 0, "no_match": 0, "too_few": 0, "wrong": 0}
-    times = []
+    times, cpu = [], []
     for i in pick:
         p = poses[i]
         r, b, _ = simulate_scan(gl, p, rng, miss_prob=miss, n_false=n_false)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         res = gl.localize(r, b, miss_prob=miss)
         times.append(time.perf_counter() - t)
+        cpu.append(time.process_time() - c)
         if res.ok:
             assert res.pose is not None
             e = math.hypot(res.pose[0] - p[0], res.pose[1] - p[1])
@@ -60,7 +62,8 @@ def measure(name: str, topo, lay, n: int, miss: float, n_false: int, seed: int) 
         else:
             out[str(res.reason)] += 1
     return {**out, "scans": float(len(pick)), "reflectors": float(len(lay)), "build_s": build,
-            "median_ms": 1e3 * statistics.median(times), "p90_ms": 1e3 * float(np.percentile(times, 90))}
+            "median_ms": 1e3 * statistics.median(times), "p90_ms": 1e3 * float(np.percentile(times, 90)),
+            "cpu_ms": 1e3 * statistics.median(cpu)}
 
 
 def main() -> None:
@@ -85,13 +88,13 @@ def main() -> None:
     print(f"global localization: {a.scans} random road poses per layout, {a.miss:.0%} missed, "
           f"{a.n_false} false return(s) per scan; wrong = ok but > 0.1 m or > 2 deg off")
     head = f"{'layout':34s} {'refl':>6s} {'scans':>5s} {'correct':>7s} {'ambig':>6s} {'no_match':>8s} " \
-           f"{'too_few':>7s} {'wrong':>5s} {'med ms':>7s} {'p90 ms':>7s} {'build s':>7s}"
+           f"{'too_few':>7s} {'wrong':>5s} {'med ms':>7s} {'p90 ms':>7s} {'cpu ms':>7s} {'build s':>7s}"
     print(head)
     print("-" * len(head))
     for name, r in rows:
         print(f"{name:34s} {int(r['reflectors']):6d} {int(r['scans']):5d} {int(r['correct']):7d} "
               f"{int(r['ambiguous']):6d} {int(r['no_match']):8d} {int(r['too_few']):7d} {int(r['wrong']):5d} "
-              f"{r['median_ms']:7.1f} {r['p90_ms']:7.1f} {r['build_s']:7.2f}")
+              f"{r['median_ms']:7.1f} {r['p90_ms']:7.1f} {r['cpu_ms']:7.1f} {r['build_s']:7.2f}")
     if any(r["wrong"] for _, r in rows):
         print("WRONG FIXES: the localizer answered a pose off the truth")
 

@@ -94,7 +94,7 @@ def scan_cmd(
             # the tracker's own localizers: with the edge filter (beams extracted from a real sweep
             # return biased centres for poles partly behind nearer ones)
             tloc = Localizer.from_layout(lay, lidar, edge_filter=True)
-            gl = GlobalLocalizer.from_layout(lay, lidar, topo=topology_of(locate_against, lay), edge_filter=True)
+            gl = GlobalLocalizer.from_layout(lay, lidar, topo=topology_of(locate_against, lay))
         radius = radius_m if radius_m is not None else (lay.diameter / 2 if lay is not None else DEFAULT_RADIUS_M)
         frames = read_log(log, topic=topic)
         res = scan_log(frames, radius=radius, threshold=threshold)

@@ -58,7 +58,7 @@ class ScanSet:
     @property
     def has_prior(self) -> NDArray[np.bool_]:
         """Per scan: True when it has a prior (tracking), False when it is localized globally."""
-        out: NDArray[np.bool_] = np.isfinite(self.priors).all(1)
+        out: NDArray[np.bool_] = np.asarray(np.isfinite(self.priors).all(1), dtype=bool)
         return out
 
 

@@ -183,9 +183,6 @@ class GlobalLocalizer:
         Reflector ids (:meth:`ids_of`).
     pair_max_m : float, optional
         Longest reflector pair in the table (default ``max(5, 3 x spacing)``, capped by range).
-    edge_filter : bool
-        Refine with the :class:`Localizer`'s edge filter (detections partly behind a nearer one
-        left out of the fit), for scans extracted from real beams.
     """
 
     def __init__(self, reflectors_xy: ArrayLike, *, lidar: LidarParams | None = None,
@@ -194,7 +191,7 @@ class GlobalLocalizer:
                  shapes: Reflectors | None = None, diameter_m: float = 0.08,
                  obstacles: Sequence[Any] = (), ids: Sequence[str] | None = None,
                  pair_max_m: float | None = None, anchor_count: int = 8, check_count: int = 10,
-                 max_verify: int = 12, edge_filter: bool = False) -> None:
+                 max_verify: int = 12) -> None:
         xy = np.ascontiguousarray(np.asarray(reflectors_xy, float).reshape(-1, 2))
         self.xy = xy
         self.ids: tuple[str, ...] | None = tuple(ids) if ids is not None else None
@@ -221,12 +218,8 @@ class GlobalLocalizer:
             from reflectorcli.geometry.sight import convex_parts
 
             self.parts = convex_parts(list(obstacles))
-        edge: dict[str, Any] = {}
-        if edge_filter:  # the Localizer's edge filter in the refinement (real scans, rows of poles)
-            edge = {"reflector_radius_m": 0.5 * float(np.median(self.shapes.size)) if len(xy) else 0.0,
-                    "beam_width_m": self.rule.beam_width, "divergence_rad": self.rule.divergence}
         self.loc = Localizer(xy, range_std_m=self.range_std, bearing_std_rad=self.bearing_std,
-                             max_range_m=self.max_range, ids=ids, **edge)
+                             max_range_m=self.max_range, ids=ids)
         # no whole-fix chi-square refusal in the refinement: the chi-square enters the likelihood
         # (a hypothesis with biased residuals scores lower instead of vanishing)
         self.loc._chi2_table = np.full_like(self.loc._chi2_table, np.inf)
