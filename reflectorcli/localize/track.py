@@ -20,6 +20,10 @@ correction ``M = B (+) odom^-1`` kept from the last kept fix:
    its unique answer resets the track (mode ``global``). A track stays anchored while
    odometry carries it less than :data:`ANCHOR_TRAVEL_M` since the last kept fix (without
    odometry: one refused frame).
+5. **Backward pass** (the recording is offline): from every kept fix, the refused frames before
+   it are tracked backwards the same way (odometry, the tracking localizer's gate), so a drive
+   that starts on a periodic stretch is located from its first frame once a later frame anchors
+   it.
 """
 
 from __future__ import annotations
@@ -148,4 +152,49 @@ def track(loc: Localizer, gl: GlobalLocalizer, scans: Sequence[tuple[NDArray[np.
         else:
             refused_run += 1
             out.append(FramePose(k, t, False, None, None, mode, reason))
+    _backward(loc, scans, odom if has_odom else None, mount, out)
     return out
+
+
+def _backward(loc: Localizer, scans: Sequence[tuple[NDArray[np.float64], NDArray[np.float64]]],
+              odom: NDArray[np.float64] | None, mount: Pose, out: list[FramePose]) -> None:
+    """The second pass: from every kept fix back through the refused frames before it, as the
+    forward pass tracks an anchored track (odometry carries the pose, the tracking localizer fixes
+    it; without odometry from the next fix, one frame at a time). A recording is then located from
+    its start when a unique frame comes later; live, the AGV would have waited for it."""
+    inv_mount = _inverse(mount)
+    for a in range(len(out) - 1, 0, -1):
+        if not out[a].ok or out[a - 1].ok:
+            continue
+        pa = out[a].pose
+        assert pa is not None
+        nxt: Pose = pa
+        corr = _compose(_compose(pa, inv_mount), _inverse(_row(odom, a))) if odom is not None else None
+        travel = 0.0
+        for k in range(a - 1, -1, -1):
+            if out[k].ok:
+                break
+            if odom is not None and corr is not None:
+                travel += math.hypot(*(odom[k, :2] - odom[k + 1, :2]))
+                if travel > ANCHOR_TRAVEL_M:
+                    break
+                pred = _compose(_compose(corr, _row(odom, k)), mount)
+            else:
+                pred = nxt
+            r, b = scans[k]
+            f = loc.locate(pred, r, b)
+            if not f.ok:
+                if odom is None:
+                    break
+                continue
+            fp: Pose = (f.x, f.y, f.heading)
+            out[k] = FramePose(k, out[k].t, True, fp, f.std_m, "tracking", None)
+            nxt = fp
+            travel = 0.0
+            if odom is not None:
+                corr = _compose(_compose(fp, inv_mount), _inverse(_row(odom, k)))
+
+
+def _row(a: NDArray[np.float64] | None, k: int) -> Pose:
+    assert a is not None
+    return (float(a[k, 0]), float(a[k, 1]), float(a[k, 2]))

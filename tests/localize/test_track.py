@@ -61,9 +61,9 @@ def test_drive_tracked_start_to_end_no_wrong_fix(prior_kind):
     assert _errors(poses, lidar) == 0
     ok = [fp.ok for fp in poses]
     # anchored early (the jittered lane is unique nearly everywhere) and tracked to the end
-    assert ok.index(True) < 20
+    assert all(ok[:5])  # the backward pass locates the start too
     assert all(ok[-50:])
-    assert sum(ok) >= 0.9 * len(ok)
+    assert sum(ok) >= 0.97 * len(ok)
     assert {fp.mode for fp in poses if fp.ok} <= {"tracking", "global"}
     assert all(fp.reason for fp in poses if not fp.ok)
 
