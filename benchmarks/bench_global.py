@@ -19,6 +19,7 @@ Run: .venv/bin/python benchmarks/bench_global.py [--scans 60] [--miss 0.03] [--f
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import statistics
 import sys
@@ -74,11 +75,19 @@ def main() -> None:
     ap.add_argument("--false", dest="n_false", type=int, default=1, help="false returns per scan")
     ap.add_argument("--seed", type=int, default=25)
     ap.add_argument("--maps", default=",".join(MAPS), help="example maps (paper rule), comma separated")
+    ap.add_argument("--jitter", type=float, default=0.0,
+                    help="also measure each map's paper layout with every reflector moved by up to this (m) in x and y: "
+                         "a layout without the grid's symmetry, to show the answers it allows")
     a = ap.parse_args()
     rows = []
     for m in [s for s in a.maps.split(",") if s]:
         topo = load_map(ROOT / "maps" / f"{m}.yaml")
-        rows.append((f"{m} (paper rule)", measure(m, topo, generate_layout(topo), a.scans, a.miss, a.n_false, a.seed)))
+        lay = generate_layout(topo)
+        rows.append((f"{m} (paper rule)", measure(m, topo, lay, a.scans, a.miss, a.n_false, a.seed)))
+        if a.jitter > 0:
+            rng = np.random.default_rng(a.seed)
+            moved = dataclasses.replace(lay, xy=lay.xy + rng.uniform(-a.jitter, a.jitter, lay.xy.shape))
+            rows.append((f"{m} (jittered {a.jitter:g} m)", measure(m, topo, moved, a.scans, a.miss, a.n_false, a.seed)))
     for path in a.layouts:
         lay = load_layout(path)
         if lay.map_path is None:

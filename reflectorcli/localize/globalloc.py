@@ -7,31 +7,43 @@ Constellation matching, verified under the sensing rule:
 2. **Anchors**: among the nearest detections (the most reliable ones), the pairs whose length
    the table holds least often; two or three pairs that share no detection, so a hypothesis that
    explains every detection but one false return is still proposed by one of them.
-3. **Candidates**: each anchor against every table pair of its length (within ``pair_tol``), in
+3. **Candidates**: each anchor against every table pair of its length (4 sigma + 1 cm), in
    both orientations, gives a rigid pose; with ``near`` only the poses inside the search region
    are kept.
-4. **Ranking**: every candidate projects the nearest ``check_count`` detections into the map and
-   counts those landing within their gate of a reflector (a cell raster of reflector indices:
-   no tree query per candidate). Candidates within ``slack`` matches of the best are contenders;
-   they are merged into distinct hypotheses (0.25 m / 10 deg apart, the contract's distinctness).
-5. **Verification**: each distinct hypothesis, best-ranked first, is refined by the
-   :class:`~reflectorcli.localize.localizer.Localizer`'s association and weighted least squares
-   and scored against the whole scan under the sensing rule
-   (:func:`reflectorcli.geometry.visibility.visibility_reasons`: range, field of view, full hit,
-   line of sight through obstacles, rule 5 occlusion)::
+4. **Ranking**, in chunks of :data:`_CHUNK` candidates: each projects the nearest
+   ``check_count`` detections into the map, one at a time, and counts those landing within their
+   gate of a reflector (a cell raster of reflector indices: no tree query per candidate); a
+   candidate is dropped at its third unexplained one; the survivors within three of the best
+   then count up to 48 detections at once. Contenders are merged into distinct hypotheses
+   (0.25 m / 10 deg cells, the contract's distinctness).
+5. **Verification**: distinct hypotheses, best-ranked first and a growing batch at a time, are
+   refined by the :class:`~reflectorcli.localize.localizer.Localizer`'s association and
+   weighted least squares (without its whole-fix chi-square refusal) and scored against the
+   whole scan under the sensing rule (:func:`reflectorcli.geometry.visibility.visibility_reasons`:
+   range, field of view, full hit, line of sight through obstacles, rule 5 occlusion)::
 
        LL = -chi2 / 2 + matched * ln(1 - p_miss) + missed * ln(p_miss) + false * ln(p_false)
 
    ``missed`` are the reflectors the rule says are visible from the hypothesis and that no
-   detection matched; ``false`` the detections the hypothesis does not explain; ``p_miss`` is the
-   caller's miss rate, floored at :data:`MISS_FLOOR`; ``ln p_false`` is :data:`FALSE_LOGP`.
+   detection matched (counted only for hypotheses still in the race); ``false`` the detections
+   the hypothesis does not explain; ``p_miss`` is the caller's miss rate, floored at
+   :data:`MISS_FLOOR`; ``ln p_false`` is :data:`FALSE_LOGP`. A contender explaining ``c`` of the
+   ``k`` ranked detections scores at most ``(c + 1) ln(1 - p_miss) + (k - c - 1) ln p_false``;
+   verification stops once that bound is :data:`MARGIN` below the best so far, or (a refusal,
+   never an answer) as soon as two distinct hypotheses both explain the scan within the margin
+   of each other, or after eight batches (then ambiguous).
 6. **Decision**: the best hypothesis is answered only when it explains the scan (at least three
-   detections matched, most detections explained, the residuals consistent with the noise) and
-   every distinct other hypothesis scores at least :data:`MARGIN` below it (log-likelihood ratio
-   5, about 150 : 1: with the default miss floor one reflector missed more, or one detection
-   unexplained more, is enough; with a miss rate of 5 % it takes two misses). Otherwise ``reason = "ambiguous"`` with the look-alike poses in
-   ``alike`` (best first), or ``"no_match"`` when nothing explains the scan, or ``"too_few"`` when
-   the scan has fewer than three usable detections.
+   detections matched, at most a quarter unexplained, no more reflectors missed than matched)
+   and every distinct other hypothesis scores at least :data:`MARGIN` below it (log-likelihood
+   ratio 5, about 150 : 1: with the default miss floor one reflector missed more, or one
+   detection unexplained more, is enough; with a miss rate of 5 % it takes two misses).
+   Otherwise ``reason = "ambiguous"`` with the look-alike poses in ``alike`` (best first), or
+   ``"no_match"`` when nothing explains the scan, or ``"too_few"`` when the scan has fewer than
+   three usable detections.
+
+Known limit: the early refusal on two tied look-alikes can refuse a scan whose true pose, not yet
+verified, would have won on misses alone (the look-alikes expect reflectors the scan lacks); on
+the paper rule's periodic layouts that costs answers, never correctness.
 """
 
 from __future__ import annotations
