@@ -96,12 +96,12 @@ def main() -> None:
         rows.append((Path(path).name, measure(path, topo, lay, a.scans, a.miss, a.n_false, a.seed)))
     print(f"global localization: {a.scans} random road poses per layout, {a.miss:.0%} missed, "
           f"{a.n_false} false return(s) per scan; wrong = ok but > 0.1 m or > 2 deg off")
-    head = f"{'layout':34s} {'refl':>6s} {'scans':>5s} {'correct':>7s} {'ambig':>6s} {'no_match':>8s} " \
+    head = f"{'layout':38s} {'refl':>6s} {'scans':>5s} {'correct':>7s} {'ambig':>6s} {'no_match':>8s} " \
            f"{'too_few':>7s} {'wrong':>5s} {'med ms':>7s} {'p90 ms':>7s} {'cpu ms':>7s} {'build s':>7s}"
     print(head)
     print("-" * len(head))
     for name, r in rows:
-        print(f"{name:34s} {int(r['reflectors']):6d} {int(r['scans']):5d} {int(r['correct']):7d} "
+        print(f"{name:38s} {int(r['reflectors']):6d} {int(r['scans']):5d} {int(r['correct']):7d} "
               f"{int(r['ambiguous']):6d} {int(r['no_match']):8d} {int(r['too_few']):7d} {int(r['wrong']):5d} "
               f"{r['median_ms']:7.1f} {r['p90_ms']:7.1f} {r['cpu_ms']:7.1f} {r['build_s']:7.2f}")
     if any(r["wrong"] for _, r in rows):
