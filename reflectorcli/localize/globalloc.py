@@ -153,27 +153,35 @@ class _Raster:
         start = np.searchsorted(key, key, "left")
         slot = np.arange(len(key)) - start
         self.slots = int(slot.max()) + 1 if len(slot) else 1
-        self.table = np.full((self.nx * self.ny, self.slots), -1, np.int32)
+        n = len(xy)
+        # empty slots point at an extra reflector at infinity: no masks in the lookup
+        self.table = np.full((self.nx * self.ny, self.slots), n, np.int64)
         self.table[key, slot] = who
+        self.px = np.concatenate([xy[:, 0], [np.inf]])
+        self.py = np.concatenate([xy[:, 1], [np.inf]])
+        self.inv = 1.0 / self.cell
 
     def nearest(self, x: F, y: F, gate: F) -> tuple[I64, F]:
         """Index of the nearest reflector within ``gate`` (<= the raster's gate) of each point,
-        -1 where none; and its distance (inf where none)."""
-        cx = np.floor((x - self.lo[0]) / self.cell).astype(np.int64)
-        cy = np.floor((y - self.lo[1]) / self.cell).astype(np.int64)
-        inside = (cx >= 0) & (cx < self.nx) & (cy >= 0) & (cy < self.ny)
-        key = np.where(inside, cx * self.ny + cy, 0)
-        best = np.full(x.shape, -1, np.int64)
-        bd = np.full(x.shape, np.inf)
-        for s in range(self.slots):
-            r = self.table[key, s].astype(np.int64)
-            have = inside & (r >= 0)
-            rr = np.where(have, r, 0)
-            d = np.hypot(self.xy[rr, 0] - x, self.xy[rr, 1] - y)
-            take = have & (d <= gate) & (d < bd)
-            best = np.where(take, r, best)
-            bd = np.where(take, d, bd)
-        return best, bd
+        -1 where none; and its squared distance (inf where none). Points off the raster fall in
+        its empty border cells."""
+        cx = np.clip(((x - self.lo[0]) * self.inv).astype(np.int64), 0, self.nx - 1)
+        cy = np.clip(((y - self.lo[1]) * self.inv).astype(np.int64), 0, self.ny - 1)
+        key = cx * self.ny + cy
+        g2 = gate * gate
+        r = self.table[key, 0]
+        dx, dy = self.px[r] - x, self.py[r] - y
+        bd = dx * dx + dy * dy
+        for s in range(1, self.slots):
+            rs = self.table[key, s]
+            dx, dy = self.px[rs] - x, self.py[rs] - y
+            d2 = dx * dx + dy * dy
+            closer = d2 < bd
+            r = np.where(closer, rs, r)
+            bd = np.where(closer, d2, bd)
+        hit = bd <= g2
+        best: I64 = np.where(hit, r, -1)
+        return best, np.where(hit, bd, np.inf)
 
 
 class GlobalLocalizer:
@@ -367,7 +375,8 @@ class GlobalLocalizer:
             pool_c.append(cc)
             if len(pose) > _CHUNK and s0 + _CHUNK < len(pose):
                 pp, cp = np.concatenate(pool_p), np.concatenate(pool_c)
-                if len(cp) and int(cp.max()) >= 3:
+                # worth an early look only when two distinct candidates tie at the best count
+                if len(cp) and int(cp.max()) >= 3 and _distinct_at_best(pp, cp) >= 2:
                     hyps, unbounded, n_distinct = self._verify(pp, cp, r, b, pm, k_checked)
                     res = self._decide(hyps, n, unbounded, n_distinct, len(pose))
                     if res.reason == "ambiguous":
@@ -572,6 +581,16 @@ class GlobalLocalizer:
                 alike += [h.pose for h in rivals[:1]]
             return GlobalResult(False, None, None, None, (), "ambiguous", alike=alike, score=score, hypotheses=hyps)
         return GlobalResult(True, best.pose, best.std_m, best.cov, best.used, None, score=score, hypotheses=hyps)
+
+
+def _distinct_at_best(pose: F, count: I64) -> int:
+    """How many distinct (0.25 m x 10 deg cells) candidates reach the best count (up to 2)."""
+    top = pose[count == count.max()]
+    if len(top) < 2:
+        return len(top)
+    d = np.hypot(top[:, 0] - top[0, 0], top[:, 1] - top[0, 1])
+    h = np.abs(wrap_angle(top[:, 2] - top[0, 2]))
+    return 2 if bool(np.any((d > DISTINCT_M) | (h > DISTINCT_RAD))) else 1
 
 
 def _same(p: tuple[float, float, float], q: tuple[float, float, float]) -> bool:
