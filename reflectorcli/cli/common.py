@@ -174,7 +174,7 @@ def parse_levels(text: str | None, option: str = "--levels") -> list[float] | No
 def note_first_compile() -> None:
     """Say so before the simulator compiles its kernels (the first run on a machine), so that a
     quiet 10–20 s does not look like a hang."""
-    from reflectorcli.sim.lidar_kernel import kernels_cached
+    from reflectorcli.sim.truth.lidar_kernel import kernels_cached
 
     if not kernels_cached():
         err.print("compiling the simulator's kernels (the first run on this machine; cached afterwards, "

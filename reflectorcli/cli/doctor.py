@@ -150,7 +150,7 @@ def diagnose(root: Path | None = None) -> Report:
     rep.dependencies = [_dependency(d, m) for d, m in REQUIRED]
     for c in rep.dependencies:
         if c.name == "numba" and c.ok:  # the simulator's compiled kernels: cached, or compiled on first use
-            from reflectorcli.sim.lidar_kernel import kernels_cached
+            from reflectorcli.sim.truth.lidar_kernel import kernels_cached
 
             c.detail += ("; the simulator's kernels are compiled and cached" if kernels_cached() else
                          "; the simulator's kernels are not compiled yet: the first run compiles them (10–20 s)")

@@ -432,7 +432,7 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
             issues.append(marked.issue(loc, f"range [{bounds[0]:g}, {bounds[1]:g}] is inverted",
                                        "write [low, high]"))
     # ---- world (reflectorcli.sim.world)
-    from .world import world_issues
+    from .truth.world import world_issues
 
     world_layout, world_obst, w_issues = world_issues(spec, path, marked, topo, layout, load_layout)
     issues += w_issues

@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from ..geometry.beams import NO_HIT, OBSTACLE, beam_angles, outline_segments, render_beams
 from ..io.bagwriter import BagStreams
-from .world import World
+from .truth.world import World
 
 __all__ = ["BAG_STREAM", "REFLECTOR_INTENSITY", "SURFACE_INTENSITY", "Recorder", "bag_streams", "record_run", "render_scan"]
 
@@ -160,7 +160,7 @@ def record_run(mission: Any, bag: Any, *, fmt: str = "ros2", storage: str = "sql
     is the same as without a bag (the recorder only reads)."""
     from ..io.bagwriter import write_bag
     from .runner import simulate
-    from .world import mission_world
+    from .truth.world import mission_world
 
     rec = Recorder()
     run_seed = mission.seed if seed is None else int(seed)

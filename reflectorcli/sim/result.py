@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from reflectorcli.units import json_float
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .estimator import Calibration
+    from .agv.estimator import Calibration
     from .mission import Leg, Mission
     from .scoring import LegCounters
 

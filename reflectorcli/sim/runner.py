@@ -33,17 +33,17 @@ from reflectorcli.localize.localizer import Localizer
 from reflectorcli.model.scheme import SCHEME_NAMES
 
 from ..errors import UsageError
-from .control import RoadController
-from .drive import OpenDrive, YawRateLoop
-from .ekf import EkfNoise, PoseEKF
-from .estimator import Calibration, EdgeGuard, MismatchHandler, TrackingLocalizer, calibrate, make_corner_localizer
+from .agv.control import RoadController
+from .agv.drive import OpenDrive, YawRateLoop
+from .agv.ekf import EkfNoise, PoseEKF
+from .agv.estimator import Calibration, EdgeGuard, MismatchHandler, TrackingLocalizer, calibrate, make_corner_localizer
 from .mission import Mission, Road, time_limit
 from .result import CalibrationRecord, Estimate, LegResult, RunResult, TraceRecorder, leg_figures
-from .scan import MovingCalibration, ScanHandler
+from .agv.scan import MovingCalibration, ScanHandler
 from .scoring import Scorer
-from .sensors import Lidar, Pool, StepSensors, Zone
-from .vehicle import Body, VehicleParams
-from .world import World, mission_world
+from .truth.sensors import Lidar, Pool, StepSensors, Zone
+from .truth.vehicle import Body, VehicleParams
+from .truth.world import World, mission_world
 
 __all__ = ["SCHEMES", "simulate", "time_limit", "resolve_scheme", "sim_parts", "vehicle_params"]
 

@@ -28,7 +28,7 @@ from reflectorcli.geometry.angles import wrap_angle
 
 if TYPE_CHECKING:  # pragma: no cover
     from reflectorcli.model.schema import MissionFile
-    from .mission import Road
+    from ..mission import Road
 
 __all__ = ["LimitScheme", "PidScheme", "OffsetKalman", "KalmanUpdate", "RoadController"]
 

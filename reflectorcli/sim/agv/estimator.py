@@ -26,7 +26,7 @@ from reflectorcli.geometry.angles import wrap_angle
 from reflectorcli.localize.localizer import Fix, Localizer
 
 if TYPE_CHECKING:
-    from .sensors import Lidar
+    from ..truth.sensors import Lidar
 
 __all__ = ["Calibration", "calibrate", "make_corner_localizer", "FixDecision", "MismatchHandler", "TrackFix",
            "TrackingLocalizer", "EdgeGuard", "wrap"]

@@ -25,9 +25,9 @@ from reflectorcli.localize.localizer import Localizer, two_reflector_fix
 
 from .ekf import PoseEKF
 from .estimator import Calibration, FixDecision, MismatchHandler, TrackFix, TrackingLocalizer
-from .scoring import LegCounters
-from .sensors import Lidar, Pool
-from .vehicle import Body
+from ..scoring import LegCounters
+from ..truth.sensors import Lidar, Pool
+from ..truth.vehicle import Body
 
 __all__ = ["PAPER_EVERY", "NavFix", "MovingCalibration", "ScanOutcome", "ScanHandler", "paper_pose",
            "paper_nav_fix", "reference_pose", "matched", "outside_3sigma"]

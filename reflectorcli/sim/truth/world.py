@@ -31,7 +31,7 @@ import shapely
 from shapely import affinity
 from numpy.typing import NDArray
 
-from ..errors import Issue, did_you_mean
+from ...errors import Issue, did_you_mean
 
 __all__ = ["WORLD_STREAM", "MOVED_TOL_M", "World", "build_world", "world_obstacles", "world_issues",
            "mission_world"]
@@ -161,7 +161,7 @@ def world_issues(spec: Any, path: Path, marked: Any, topo: Any, plan: Any,
             issues.append(marked.issue(("world", "layout"), f"world layout file '{w.layout}' does not exist "
                                        f"(looked for {p})", "the path is relative to the mission file"))
         else:
-            from ..errors import InputError
+            from ...errors import InputError
 
             try:
                 as_built = load_layout(p)
