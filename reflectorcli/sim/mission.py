@@ -431,8 +431,8 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
         elif bounds[0] > bounds[1]:
             issues.append(marked.issue(loc, f"range [{bounds[0]:g}, {bounds[1]:g}] is inverted",
                                        "write [low, high]"))
-    # ---- world (reflectorcli.sim.world)
-    from .truth.world import world_issues
+    # ---- world (reflectorcli.sim.truth.world)
+    from .checks import world_issues
 
     world_layout, world_obst, w_issues = world_issues(spec, path, marked, topo, layout, load_layout)
     issues += w_issues

@@ -21,7 +21,7 @@ from reflectorcli.units import json_float
 if TYPE_CHECKING:  # pragma: no cover
     from .agv.estimator import Calibration
     from .mission import Leg, Mission
-    from .scoring import LegCounters
+    from .counters import LegCounters
 
 __all__ = ["Tracking", "LegResult", "RunResult", "Trace", "TraceRecorder", "tracking_figures", "leg_figures"]
 
@@ -320,7 +320,7 @@ class RunResult:
               trace: Trace | None, limit_corrections: int, pid_saturated: int, wall_time_s: float,
               estimator: Estimate | None = None, calibrations: tuple[CalibrationRecord, ...] = (),
               fix_mode: str = "full", yaw_rate_loop: bool = True,
-              world: dict[str, Any] | None = None, edge_guarded: int = 0, edge_guard: bool = True) -> RunResult:
+              world: dict[str, Any] | None = None, edge_guard: bool = True) -> RunResult:
         def total(k: str) -> int:
             return int(sum(getattr(c, k) for c in counts))
 
@@ -346,7 +346,7 @@ class RunResult:
             paper_unavailable=total("paper_unavailable"), fixes_gated=total("fixes_gated"), yaw_rate_loop=yaw_rate_loop,
             jobs=tuple(tuple(j) for j in mission.spec.jobs) if mission.spec.jobs is not None else None,
             wrong_associations=total("wrong_associations"), world=world,
-            edge_returns=total("edge_returns"), edge_fixes=total("edge_fixes"), edge_guarded=edge_guarded,
+            edge_returns=total("edge_returns"), edge_fixes=total("edge_fixes"), edge_guarded=total("edge_guarded"),
             edge_guard=edge_guard, fix_outliers=total("fix_outliers"),
             fix_max_m=math.sqrt(max(c.fix_err_max2 for c in counts)) if fixes else math.nan,
         )

@@ -41,6 +41,7 @@ from .mission import Mission, Road, time_limit
 from .result import CalibrationRecord, Estimate, LegResult, RunResult, TraceRecorder, leg_figures
 from .agv.scan import MovingCalibration, ScanHandler
 from .scoring import Scorer
+from .truth.plant import Truth
 from .truth.sensors import Lidar, Pool, StepSensors, Zone
 from .truth.vehicle import Body, VehicleParams
 from .truth.world import World, mission_world
@@ -169,11 +170,11 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     noise = EkfNoise(odometer=max(ss.odometer_noise, 1e-4), gyro=max(math.radians(ss.gyro_noise_deg_s), 1e-5),
                      compass=max(math.radians(ss.compass_noise_deg), 1e-4))
     scale_std = 0.02 if ls.estimate_odometer_scale else 0.0
+    truth = Truth(body, sensors, parts.lidar, noise=scan_noise, uniform=scan_uniform, mount_x=mx)
     handler = MismatchHandler(threshold=ls.mismatch_threshold_m, slow_speed=vs.slow_speed_mps,
                               max_fix_std=ls.max_fix_std_m, mount_x=mx, gate_chi2=ls.mismatch_gate_chi2)
-    scans = ScanHandler(parts.lidar, parts.localizer, parts.tracker.fresh(), handler, mount_x=mx,
-                        noise=scan_noise, uniform=scan_uniform, record=record_trace, paper=ls.fix == "paper")
-    scans.plan_array = parts.world.plan_index if parts.world is not None else None
+    scans = ScanHandler(parts.localizer, parts.tracker.fresh(), handler, mount_x=mx, record=record_trace,
+                        paper=ls.fix == "paper")
     t = 0.0
     calibrations: list[tuple[int, str, str, Calibration, float]] = []  # job, node, mode, result, speed
     if spec.start.case == "return_path":
@@ -193,8 +194,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     else:
         est = PoseEKF((start.x, start.y, h0), dt=dt, noise=noise, pose_std=(0.01, math.radians(0.5)),
                       scale_std=scale_std)
-        t = _calibrate_at_rest(mission, parts, body, sensors, est, (start.x, start.y, h0), mx, scan_noise,
-                               scan_uniform, t, calibrations, job=0, node=start.id, tap=tap)
+        t = _calibrate_at_rest(mission, parts, truth, est, (start.x, start.y, h0), mx, t, calibrations, job=0,
+                               node=start.id, tap=tap)
     next_scan = t
 
     # ---- the parts
@@ -202,7 +203,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     drive: YawRateLoop | OpenDrive = (YawRateLoop(kp=vs.yaw_rate_kp, ki=vs.yaw_rate_ki_per_s, dt=dt,
                                                   i_max=math.radians(vs.turn_rate_deg_s))
                                       if vs.yaw_rate_loop else OpenDrive())
-    score = Scorer(len(mission.legs))
+    score = Scorer(len(mission.legs), localizer=parts.localizer,
+                   plan_array=parts.world.plan_index if parts.world is not None else None)
     trace = TraceRecorder() if record_trace else None
     deg = math.degrees
 
@@ -214,8 +216,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
             # the next job starts where the last ended: the previous-target case, estimate carried over
             job = leg.job
             node = topo.node(leg.start)
-            t = _calibrate_at_rest(mission, parts, body, sensors, est, (node.x, node.y, est.heading), mx,
-                                   scan_noise, scan_uniform, t, calibrations, job=job, node=node.id, tap=tap)
+            t = _calibrate_at_rest(mission, parts, truth, est, (node.x, node.y, est.heading), mx, t, calibrations,
+                                   job=job, node=node.id, tap=tap)
             next_scan = t
         lc = score.begin_leg(li)
         t_leg0 = t
@@ -236,22 +238,23 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     if t >= t_max:
                         timed_out = True
                         break
-                    # ---- the software's commands, from its estimate; the drive's yaw-rate loop
+                    # ---- the software's commands, from its estimate and the wheel encoders; the drive's
+                    # yaw-rate loop
+                    wheel_v, wheel_w = truth.encoders()
                     if driving:
-                        vc = ctrl.speed(est.x, est.y, body.v, scans.slow)
+                        vc = ctrl.speed(est.x, est.y, wheel_v, scans.slow)
                         if vc is None:
                             break
                         w_ref = ctrl.steer(est.heading)
                     else:
-                        w_turn = ctrl.turn(est.heading, body.w)
+                        w_turn = ctrl.turn(est.heading, wheel_w)
                         if w_turn is None:
                             break
                         w_ref, vc = w_turn, 0.0
                     wc = drive.update(w_ref, est.rate)
                     # ---- the vehicle moves (truth); the step sensors read it; the estimator predicts
-                    w_true = body.step(t, vc, wc)
+                    reading = truth.step(t, vc, wc)
                     t += dt
-                    reading = sensors.read(body.v, w_true, body.heading)
                     est.predict(*reading)
                     if tap is not None:
                         tap(t, body, reading, est)
@@ -261,13 +264,17 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     if t + 1e-9 >= next_scan:
                         next_scan += scan_period
                         moving = scans.moving is not None and scans.moving.active
-                        out = scans.handle(body, est, lc)
+                        sc = truth.scan(t)
+                        speed = body.v  # the wheel encoders' speed
+                        out = scans.handle(sc.ranges, sc.bearings, speed, est, lc)
+                        lx, ly, _lh = truth.lidar_pose()
+                        score.scan(out, sc.truth, sc.clean, sc.ranges, sc.bearings, body.x, body.y, lx, ly, lc)
                         events = out.events
                         if moving and not scans.moving.active:  # type: ignore[union-attr]
                             calibrations.append((job, start.id, "on_the_move", scans.moving.result,  # type: ignore
                                                  scans.moving.speed))  # type: ignore[union-attr]
                         if driving and not ctrl.on_scan(out.prior, out.fix_pose, out.fix,
-                                                        (est.x, est.y, est.heading), body.v):
+                                                        (est.x, est.y, est.heading), speed):
                             lc.kalman_rejected += 1
                             if record_trace:
                                 events += ";kalman_reject"
@@ -323,7 +330,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
         wall_time_s=time.perf_counter() - t_wall, estimator=estimator, calibrations=calib_records,
         fix_mode=ls.fix, yaw_rate_loop=vs.yaw_rate_loop,
         world=parts.world.summary() if parts.world is not None else None,
-        edge_guarded=scans.tracker.guarded, edge_guard=ls.edge_guard,
+        edge_guard=ls.edge_guard,
     )
 
 
@@ -343,8 +350,8 @@ def _corner_localizer(mission: Mission, parts: _Parts, corners: np.ndarray, *, w
     return loc
 
 
-def _calibrate_at_rest(mission: Mission, parts: _Parts, body: Body, sensors: StepSensors, est: PoseEKF,
-                       node_pose: tuple[float, float, float], mx: float, noise: Pool, uniform: Pool, t: float,
+def _calibrate_at_rest(mission: Mission, parts: _Parts, truth: Truth, est: PoseEKF,
+                       node_pose: tuple[float, float, float], mx: float, t: float,
                        out: list[tuple[int, str, str, Calibration, float]], *, job: int, node: str,
                        tap: Any = None) -> float:
     """The at-rest calibration on a calibration node (the charger, the previous target): the pose
@@ -357,16 +364,16 @@ def _calibrate_at_rest(mission: Mission, parts: _Parts, body: Body, sensors: Ste
     topo = mission.topo
     nid = topo.node(node)
     corners = mission.corners_of(node)
-    calib = calibrate(parts.localizer, node_pose, mx, lambda: _scan_at(parts, body, mx, noise, uniform), n_scans,
+    calib = calibrate(parts.localizer, node_pose, mx, lambda: _readings(truth.scan(t)), n_scans,
                       corners=corners, corner_localizer=_corner_localizer(mission, parts, corners))
-    steps = max(1, int(round(duration / sensors.dt)))
+    steps = max(1, int(round(duration / truth.sensors.dt)))
     gyro = comp = 0.0
     for k in range(steps):
-        _odo, g, c = sensors.read(0.0, 0.0, body.heading)
+        _odo, g, c = truth.stand()
         gyro += g
         comp += math.remainder(c - calib.heading, 2 * math.pi)
         if tap is not None:  # standing still: the readings, and the estimate before the calibration
-            tap(t + (k + 1) * duration / steps, body, (_odo, g, c), None)
+            tap(t + (k + 1) * duration / steps, truth.body, (_odo, g, c), None)
     n = est.noise
     if calib.ok or calib.fixes:
         est.reset((calib.x, calib.y, calib.heading), (0.002**2, 0.0, 0.0, 0.002**2, 0.0, math.radians(0.05) ** 2))
@@ -377,7 +384,6 @@ def _calibrate_at_rest(mission: Mission, parts: _Parts, body: Body, sensors: Ste
     return t + duration
 
 
-def _scan_at(parts: _Parts, body: Body, mx: float, noise: Pool, uniform: Pool) -> tuple[np.ndarray, np.ndarray]:
-    h = body.heading
-    sc = parts.lidar.scan(body.x + mx * math.cos(h), body.y + mx * math.sin(h), h, noise, uniform)
+def _readings(sc: Any) -> tuple[np.ndarray, np.ndarray]:
+    """What crosses from a truth scan to the software: its ranges and bearings."""
     return sc.ranges, sc.bearings

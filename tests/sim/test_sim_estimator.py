@@ -70,4 +70,5 @@ def test_mismatch_handler_slows_then_resets_once_a_low_speed_fix_confirms(parts)
     assert h.decide(fix, off, 0.8).action == "wait"  # still too fast to trust a reset
     # the first low-speed fix confirms the last one taken while braking
     assert h.decide(fix, off, 0.3).action == "reset" and not h.slow
-    assert (h.mismatch_events, h.slowdowns, h.recalibrations) == (1, 1, 1)
+    # the handler decides; it keeps no count of its own (the run's counters are in sim.counters)
+    assert not hasattr(h, "mismatch_events")

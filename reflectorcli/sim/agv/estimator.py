@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 from numba import njit
@@ -25,8 +25,19 @@ from numba import njit
 from reflectorcli.geometry.angles import wrap_angle
 from reflectorcli.localize.localizer import Fix, Localizer
 
-if TYPE_CHECKING:
-    from ..truth.sensors import Lidar
+
+
+class SensingModel(Protocol):
+    """The software's own sensing model: the visibility rule over the plan and the mapped
+    obstacles (the runner builds it with the lidar class of the truth, on the plan, without noise)."""
+
+    rule: Any
+    radius: float
+    sub: float
+
+    def _lookup(self, x: float, y: float) -> Any: ...
+
+    def _pairs(self, cell: Any, x: float, y: float) -> tuple[np.ndarray, np.ndarray]: ...
 
 __all__ = ["Calibration", "calibrate", "make_corner_localizer", "FixDecision", "MismatchHandler", "TrackFix",
            "TrackingLocalizer", "EdgeGuard", "wrap"]
@@ -129,7 +140,8 @@ class FixDecision:
 
 
 class MismatchHandler:
-    """The comparison of lidar fixes with dead reckoning, and the slow-down / reset cycle."""
+    """The comparison of lidar fixes with dead reckoning, and the slow-down / reset cycle (its
+    decisions are counted by the scan handler into the run's counters, not here)."""
 
     def __init__(self, *, threshold: float, slow_speed: float, max_fix_std: float, mount_x: float,
                  gate_chi2: float | None = None) -> None:
@@ -142,9 +154,6 @@ class MismatchHandler:
         self.mount_x = mount_x
         self.slow = False
         self._pending: tuple[float, float] | None = None
-        self.mismatch_events = 0
-        self.slowdowns = 0
-        self.recalibrations = 0
 
     def decide(self, fix: Fix | TrackFix, est: tuple[float, float, float], speed: float,
                mahalanobis2: float | None = None) -> FixDecision:
@@ -161,8 +170,6 @@ class MismatchHandler:
         beyond = d > self.threshold and (self.gate_chi2 is None or mahalanobis2 is None
                                          or mahalanobis2 > self.gate_chi2)
         if beyond and not self.slow:
-            self.mismatch_events += 1
-            self.slowdowns += 1
             self.slow = True
             self._pending = None
             out.action = "mismatch"
@@ -179,7 +186,6 @@ class MismatchHandler:
                     <= 0.5 * self.threshold:
                 self.slow = False
                 self._pending = None
-                self.recalibrations += 1
                 out.action = "reset"
                 return out
             self._pending = (dx, dy)
@@ -207,7 +213,7 @@ class EdgeGuard:
     scan goes to the full localizer, which refuses rather than guesses.
     """
 
-    def __init__(self, predictor: Lidar, margin: float) -> None:
+    def __init__(self, predictor: SensingModel, margin: float) -> None:
         self.lidar = predictor
         rule = predictor.rule
         self.beam_width = rule.beam_width + margin

@@ -1,14 +1,14 @@
-"""The scan handler: one lidar scan from the truth, its fix, and what the AGV does with it.
+"""The scan handler: one lidar scan's readings, its fix, and what the AGV does with it.
 
-Per scan (``1 / rate_hz`` seconds): the lidar model reads the reflectors from the vehicle's true
-lidar pose; the estimator propagates its covariance and fuses the compass; the tracking localizer
+Per scan (``1 / rate_hz`` seconds) the software gets the lidar's ranges and bearings (the truth
+made them, :mod:`reflectorcli.sim.truth`; nothing else of it crosses over); the estimator propagates its covariance and fuses the compass; the tracking localizer
 fixes the scan against the estimate (with ``localization.fix: paper`` the AGV then navigates on
 the paper's two-reflector fix of the same association, and dead-reckons where that fix is
 impossible); the mismatch handler decides on the fix's innovation (fuse, mismatch and slow down,
 wait, reset) and the estimator takes the decision. On the return path, the first scans calibrate
-on the move instead (:class:`MovingCalibration`). Beside that,
-for scoring only, false returns are counted (and whether the fix used them), and on every
-``PAPER_EVERY``-th fixed scan the paper's two-reflector fix is computed on the same detections.
+on the move instead (:class:`MovingCalibration`). Scoring against the truth (wrong associations,
+false and biased returns, the paper's fix beside the full one) is the run loop's
+(:mod:`reflectorcli.sim.scoring`).
 """
 
 from __future__ import annotations
@@ -18,22 +18,16 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from reflectorcli.geometry.angles import wrap_angle
 from reflectorcli.localize.localizer import Localizer, two_reflector_fix
 
 from .ekf import PoseEKF
 from .estimator import Calibration, FixDecision, MismatchHandler, TrackFix, TrackingLocalizer
-from ..scoring import LegCounters
-from ..truth.sensors import Lidar, Pool
-from ..truth.vehicle import Body
+from ..counters import LegCounters
 
-__all__ = ["PAPER_EVERY", "NavFix", "MovingCalibration", "ScanOutcome", "ScanHandler", "paper_pose",
-           "paper_nav_fix", "reference_pose", "matched", "outside_3sigma"]
-
-#: every this many fixed scans, the paper's two-reflector fix is computed beside the full fix
-PAPER_EVERY = 10
+__all__ = ["NavFix", "MovingCalibration", "ScanOutcome", "ScanHandler", "paper_pair", "paper_nav_fix",
+           "reference_pose"]
 
 
 @dataclass(slots=True)
@@ -42,8 +36,14 @@ class ScanOutcome:
 
     prior: tuple[float, float, float]
     decision: FixDecision
+    #: the fix navigated on (the localizer's, or the paper's two-reflector fix of it)
     fix: Any
     events: str
+    #: the localizer's own fix of the scan (None while calibrating on the move)
+    track: Any = None
+    #: the navigated fix as the reference point's pose and covariance (None without one)
+    ref: tuple[float, float, float] | None = None
+    cov_ref: tuple[float, ...] | None = None
 
     @property
     def fix_pose(self) -> tuple[float, float, float] | None:
@@ -158,73 +158,48 @@ class MovingCalibration:
 class ScanHandler:
     """Scans, fixes and decisions, with their counts into the current leg's counters."""
 
-    def __init__(self, lidar: Lidar, localizer: Localizer, tracker: TrackingLocalizer, handler: MismatchHandler, *,
-                 mount_x: float, noise: Pool, uniform: Pool, record: bool, paper: bool = False) -> None:
-        self.lidar = lidar
+    def __init__(self, localizer: Localizer, tracker: TrackingLocalizer, handler: MismatchHandler, *,
+                 mount_x: float, record: bool, paper: bool = False) -> None:
         self.localizer = localizer
         self.tracker = tracker
         self.handler = handler
         self.mount_x = mount_x
-        self.noise, self.uniform = noise, uniform
         self.record = record
         self.paper = paper
         #: a fix whose heading innovation is beyond 99.9 % of its expected spread (1 dof) and beyond
         #: 0.2 degrees is not fused (a full fix's heading is good to a few hundredths of a degree)
         self.gate_nis = 10.83
         self.gate_heading = math.radians(0.2)
-        self._paper_k = 0
         #: the return path's calibration on the move, while it runs
         self.moving: MovingCalibration | None = None
-        #: the plan's index of each world reflector (the lidar's truth), for wrong associations
-        #: the world's plan index (world reflector -> plan reflector, -1 none), for scoring
-        self.plan_array: np.ndarray | None = None
 
     @property
     def slow(self) -> bool:
         """The AGV drives slowly (after a mismatch until it has reset; while calibrating on the move)."""
         return self.handler.slow or (self.moving is not None and self.moving.active)
 
-    def handle(self, body: Body, est: PoseEKF, lc: LegCounters) -> ScanOutcome:
+    def handle(self, ranges: np.ndarray, bearings: np.ndarray, speed: float, est: PoseEKF,
+               lc: LegCounters) -> ScanOutcome:
+        """One scan's readings (``ranges``, ``bearings``) at the wheels' ``speed``: the fix, the
+        decision and what the estimator takes from it; the software's counts into ``lc``."""
         mx = self.mount_x
-        h = body.heading
-        lx, ly = body.x + mx * math.cos(h), body.y + mx * math.sin(h)
-        sc = self.lidar.scan(lx, ly, h, self.noise, self.uniform)
         est.cycle()
         xe, ye, he = est.x, est.y, est.heading
         prior = (xe, ye, he)
         lc.scans += 1
         moving = self.moving
         if moving is not None and moving.active:
-            done = moving.scan(est, sc.ranges, sc.bearings, body.v)
+            done = moving.scan(est, ranges, bearings, speed)
             lc.no_fix += 1
             events = ("scan;calibrating" + (";calibrated" if done else "")) if self.record else ""
             return ScanOutcome(prior, FixDecision("none"), None, events)
-        fix = self.tracker.locate((xe + mx * math.cos(he), ye + mx * math.sin(he), he), sc.ranges, sc.bearings)
-        # the truth's view of the fix, in one compiled call (wrong reflector, biased and false returns)
-        det, refl = matched(fix, len(sc.truth))
-        wrong, biased, used_b, n_false, used_false = _score_fix(
-            sc.truth, sc.clean if sc.clean is not None else _NO_B, det, refl,
-            self.plan_array if self.plan_array is not None else _NO_I)
-        if self.plan_array is not None:
-            lc.wrong_associations += wrong
-        lc.edge_returns += biased
-        lc.edge_fixes += used_b
-        lc.false_returns += n_false
-        lc.false_used += used_false
-        lc.false_rejected += n_false - used_false
-        if fix.ok:
-            self._paper_k += 1
-            if self._paper_k >= PAPER_EVERY:
-                self._paper_k = 0
-                ppose = paper_pose(self.localizer, fix, sc.ranges, sc.bearings)
-                lc.paper_scans += 1
-                if ppose is not None:
-                    lc.paper_fixes += 1
-                    lc.paper_err2 += (ppose[0] - lx) ** 2 + (ppose[1] - ly) ** 2
-                    lc.full_err2 += (fix.x - lx) ** 2 + (fix.y - ly) ** 2
+        tracker = self.tracker
+        guarded = tracker.guarded
+        fix = tracker.locate((xe + mx * math.cos(he), ye + mx * math.sin(he), he), ranges, bearings)
+        lc.edge_guarded += tracker.guarded - guarded
         nav: Any = fix
         if self.paper and fix.ok:
-            nav = paper_nav_fix(self.localizer, fix, sc.ranges, sc.bearings) or _NO_FIX
+            nav = paper_nav_fix(self.localizer, fix, ranges, bearings) or _NO_FIX
             if not nav.ok:
                 lc.paper_unavailable += 1
         d2 = None
@@ -233,7 +208,7 @@ class ScanHandler:
         if nav.ok:
             ref, cov_ref = reference_pose(nav, mx)
             d2 = est.innovation(ref, cov_ref)
-        dec = self.handler.decide(nav, prior, body.v, d2)
+        dec = self.handler.decide(nav, prior, speed, d2)
         events = "scan" if self.record else ""
         action = dec.action
         if action == "none":
@@ -242,14 +217,6 @@ class ScanHandler:
                 events += ";no_fix"
         else:
             lc.fixes += 1
-            fex = dec.x - body.x
-            fey = dec.y - body.y
-            e2 = fex * fex + fey * fey
-            lc.fix_err2 += e2
-            if e2 > lc.fix_err_max2:
-                lc.fix_err_max2 = e2
-            if cov_ref is not None and ref is not None and outside_3sigma(ref[0] - body.x, ref[1] - body.y, cov_ref):
-                lc.fix_outliers += 1
             if action == "blend":
                 if est.heading_nis <= self.gate_nis or abs(est.heading_innovation) <= self.gate_heading:
                     est.fuse()  # the innovation just tested
@@ -267,69 +234,10 @@ class ScanHandler:
                 lc.slowdowns += 1
                 if self.record:
                     events += ";mismatch;slowdown"
-        return ScanOutcome(prior, dec, nav, events)
+        return ScanOutcome(prior, dec, nav, events, fix, ref, cov_ref)
 
 
-def matched(fix: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """The detections a fix used and their reflectors, as arrays (empty for a refused fix, or one
-    whose association does not cover the scan's ``n`` detections)."""
-    if not fix.ok:
-        return _NO_I, _NO_I
-    if type(fix) is TrackFix:
-        return fix.det_a, fix.refl_a
-    assoc = np.asarray(fix.assoc, dtype=np.int64)
-    if len(assoc) != n:
-        return _NO_I, _NO_I
-    det = np.flatnonzero(assoc >= 0)
-    return det, assoc[det]
-
-
-_NO_B = np.zeros(0, dtype=np.bool_)
-_NO_I = np.zeros(0, dtype=np.int64)
-
-
-@njit(cache=True, nogil=True)
-def _score_fix(truth: np.ndarray, clean: np.ndarray, det: np.ndarray, refl: np.ndarray, plan: np.ndarray
-               ) -> tuple[int, int, int, int, int]:
-    """A fix against the truth, from its matches (detection ``det[t]`` on reflector ``refl[t]``;
-    ``truth``: world index per detection, -1 false; ``plan``: world -> plan index, -1 none):
-    whether it used a detection for a reflector other than the one that made it, the scan's
-    biased returns, whether the fix used one, the false returns and how many the fix used
-    (``clean`` empty: every return clean)."""
-    wrong = 0
-    used_b = 0
-    used_false = 0
-    n = plan.shape[0]
-    for t in range(det.shape[0]):
-        w = truth[det[t]]
-        if w < 0:
-            used_false += 1
-        if w < 0 or w >= n or plan[w] != refl[t]:
-            wrong = 1
-        if clean.shape[0] and not clean[det[t]]:
-            used_b = 1
-    biased = 0
-    for t in range(clean.shape[0]):
-        if not clean[t]:
-            biased += 1
-    n_false = 0
-    for t in range(truth.shape[0]):
-        if truth[t] < 0:
-            n_false += 1
-    return wrong, biased, used_b, n_false, used_false
-
-
-def outside_3sigma(ex: float, ey: float, cov: tuple[float, ...]) -> bool:
-    """Whether the position error ``(ex, ey)`` lies outside the 3-sigma (99.7 %, 2 dof: 11.83)
-    ellipse of the covariance ``cov`` (upper triangle ``(xx, xy, xh, yy, yh, hh)``)."""
-    xx, xy, _xh, yy = cov[0], cov[1], cov[2], cov[3]
-    det = xx * yy - xy * xy
-    if det <= 0:
-        return True
-    return (ex * (yy * ex - xy * ey) + ey * (xx * ey - xy * ex)) / det > 11.83
-
-
-def _paper_pair(fix: TrackFix, ranges: np.ndarray, bearings: np.ndarray
+def paper_pair(fix: TrackFix, ranges: np.ndarray, bearings: np.ndarray
                 ) -> tuple[tuple[float, float, int], tuple[float, float, int]] | None:
     half = 0.5 * math.pi
     best_l = best_r = None
@@ -351,7 +259,7 @@ def paper_nav_fix(loc: Localizer, fix: Any, ranges: np.ndarray, bearings: np.nda
     noise carried through the formulas (numerical Jacobian, four more evaluations); None where
     the fix is impossible (no associated reflector ahead on one side)."""
     if type(fix) is TrackFix:
-        pair = _paper_pair(fix, ranges, bearings)
+        pair = paper_pair(fix, ranges, bearings)
         if pair is None:
             return None
         (d1, a1, ia), (d2, b2, ib) = pair
@@ -375,18 +283,3 @@ def paper_nav_fix(loc: Localizer, fix: Any, ranges: np.ndarray, bearings: np.nda
         J[:, k] = dk / h
     cov = (J * np.square(sig)) @ J.T
     return NavFix((float(x0[0]), float(x0[1]), float(x0[2])), cov)
-
-
-def paper_pose(loc: Localizer, fix: Any, ranges: np.ndarray, bearings: np.ndarray
-               ) -> tuple[float, float, float] | None:
-    """The paper's two-reflector fix on the reflectors ``fix`` associated: the nearest ahead on
-    the left (bearing in (0, 90) degrees) as A and on the right as B, as
-    :meth:`Localizer.paper_fix` chooses them; plain floats for the fast fixes."""
-    if type(fix) is not TrackFix:
-        pf = loc.paper_fix(None, ranges, bearings, fix=fix)  # type: ignore[arg-type]
-        return (pf.x, pf.y, pf.heading) if pf.ok else None
-    pair = _paper_pair(fix, ranges, bearings)
-    if pair is None:
-        return None
-    (d1, a1, ia), (d2, b2, ib) = pair
-    return two_reflector_fix(loc.xy[ia], loc.xy[ib], d1, a1, d2, b2)

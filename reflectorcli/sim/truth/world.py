@@ -23,18 +23,14 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import shapely
-from shapely import affinity
 from numpy.typing import NDArray
 
-from ...errors import Issue, did_you_mean
 
-__all__ = ["WORLD_STREAM", "MOVED_TOL_M", "World", "build_world", "world_obstacles", "world_issues",
-           "mission_world"]
+__all__ = ["WORLD_STREAM", "MOVED_TOL_M", "World", "build_world", "mission_world"]
 
 #: spawn key of the placement-error stream ("WORL"): apart from the run's three noise streams
 WORLD_STREAM = 0x574F524C
@@ -121,69 +117,6 @@ def build_world(plan_xy: NDArray[np.float64], plan_ids: Sequence[str], *, radius
     return World(xy=np.ascontiguousarray(xy), ids=tuple(ids), plan_index=plan_index, radius=radii,
                  shiny_mask=shiny_mask, obstacles=tuple(obstacles), moved=moved, missing=missing_ids,
                  unexpected=int(np.count_nonzero(plan_index[:n_ref] < 0)), key=key)
-
-
-def world_obstacles(specs: Sequence[Any], marked: Any, issues: list[Issue]) -> tuple[shapely.Polygon, ...]:
-    """The ``world.obstacles`` entries as polygons (``repeat`` expanded); bad shapes are added to
-    ``issues``, located."""
-    out: list[shapely.Polygon] = []
-    for oi, os_ in enumerate(specs):
-        loc = ("world", "obstacles", oi)
-        if os_.rect is not None:
-            x0, y0, x1, y1 = os_.rect
-            if not (x0 < x1 and y0 < y1):
-                issues.append(marked.issue((*loc, "rect"), "rect is empty or inverted",
-                                           "write [xmin, ymin, xmax, ymax] with xmin < xmax and ymin < ymax"))
-                continue
-            base = shapely.box(x0, y0, x1, y1)
-        else:
-            base = shapely.Polygon([(p[0], p[1]) for p in os_.polygon])
-            if not base.is_valid or base.area <= 0:
-                issues.append(marked.issue((*loc, "polygon"), "polygon is not valid or has no area",
-                                           "list the corners in order around the outline, without crossing edges"))
-                continue
-        count, step = (os_.repeat.count, os_.repeat.step) if os_.repeat is not None else (1, (0.0, 0.0))
-        for k in range(count):
-            out.append(affinity.translate(base, k * step[0], k * step[1]) if k else base)
-    return tuple(out)
-
-
-def world_issues(spec: Any, path: Path, marked: Any, topo: Any, plan: Any,
-                 load_layout: Any) -> tuple[Any, tuple[shapely.Polygon, ...], list[Issue]]:
-    """Check a mission's ``world:`` section: ``(as-built layout or None, obstacles, issues)``."""
-    w = spec.world
-    issues: list[Issue] = []
-    as_built = None
-    if w.layout is not None:
-        p = Path(w.layout)
-        p = p if p.is_absolute() else path.parent / p
-        if not p.is_file():
-            issues.append(marked.issue(("world", "layout"), f"world layout file '{w.layout}' does not exist "
-                                       f"(looked for {p})", "the path is relative to the mission file"))
-        else:
-            from ...errors import InputError
-
-            try:
-                as_built = load_layout(p)
-            except InputError as exc:
-                issues.extend(exc.issues)
-                as_built = None
-            if as_built is not None and as_built.map_name != topo.name:
-                issues.append(marked.issue(("world", "layout"), f"world layout is for map '{as_built.map_name}', "
-                                           f"the mission's map is '{topo.name}'"))
-    known = list(as_built.ids if as_built is not None else plan.ids)
-    known_set = set(known)
-    seen: set[str] = set()
-    for k, rid in enumerate(w.missing):
-        if rid not in known_set:
-            guess = did_you_mean(rid, known)
-            issues.append(marked.issue(("world", "missing", k), f"unknown reflector '{rid}' in the world's layout",
-                                       f"did you mean '{guess}'?" if guess else "use ids from `reflectorcli layout`"))
-        elif rid in seen:
-            issues.append(marked.issue(("world", "missing", k), f"reflector '{rid}' is listed twice"))
-        seen.add(rid)
-    obstacles = world_obstacles(w.obstacles, marked, issues)
-    return as_built, obstacles, issues
 
 
 def mission_world(mission: Any, seed: int | None = None) -> World:
