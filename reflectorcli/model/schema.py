@@ -490,6 +490,9 @@ class MissionStartSpec(Strict_):
     pose_error_m: Annotated[list[_bounded(-5, 5)], Len(2, 2)] | None = None  # type: ignore[valid-type]
     #: return path only: the dead-reckoned heading's error on arrival, left positive
     heading_error_deg: _bounded(-45, 45) | None = None  # type: ignore[valid-type]
+    #: a failed calibration at the start node ends the run, unless this says to go on from the
+    #: node's pose as assumed (issue 23)
+    assume_pose: Annotated[bool, Strict()] = False
 
 
 class VehicleSpec(Strict_):
@@ -595,6 +598,13 @@ class LocalizationSpec(Strict_):
     edge_guard: Annotated[bool, Strict()] = True
     #: the prediction's beam footprint is widened by this (metres), for the estimate's own error
     edge_guard_margin_m: _bounded(0, 1) = 0.02  # type: ignore[valid-type]
+    #: faults (issue 20): confirm a dead-reckoning reset globally, and when lost localize
+    #: globally standing; false keeps the paper's mismatch path as it is
+    relocalize: Annotated[bool, Strict()] = True
+    #: the largest slip the software believes credible (the search radius beyond its uncertainty)
+    max_slip_m: _bounded(0, 100, lo_open=True) = 0.3  # type: ignore[valid-type]
+    #: consecutive scans whose fix is refused before the AGV counts itself lost
+    lost_after_refused: Annotated[int, Strict(), Field(ge=1, le=10_000)] = 5
 
 
 class OutageSpec(Strict_):
@@ -604,12 +614,50 @@ class OutageSpec(Strict_):
     rect: Annotated[list[Coord], Len(4, 4)]
 
 
+class SlipSpec(Strict_):
+    """An unsensed jump of the true pose (vehicle frame: dx forward, dy left) when the vehicle
+    passes ``at`` (within 0.1 m) or has driven ``at_m`` metres; odometer and gyro miss it."""
+
+    at: Point | None = None
+    at_m: _bounded(0, 1e6) | None = None  # type: ignore[valid-type]
+    dx_m: _bounded(-100, 100) = 0.0  # type: ignore[valid-type]
+    dy_m: _bounded(-100, 100) = 0.0  # type: ignore[valid-type]
+    dheading_deg: _bounded(-180, 180) = 0.0  # type: ignore[valid-type]
+
+
+class KidnapSpec(Strict_):
+    """The vehicle carried while stopped after its goal number ``after_goal`` (1: the first)."""
+
+    after_goal: Annotated[int, Strict(), Field(ge=1, le=10_000)]
+    to: Annotated[list[_bounded(-MAX_COORD_M, MAX_COORD_M)], Len(3, 3)]  # type: ignore[valid-type]
+    #: the software is told its pose is unknown (power-on, manual mode, e-stop)
+    announced: Annotated[bool, Strict()] = False
+
+
+class MoverSpec(Strict_):
+    """A person or forklift that blocks the laser, moving along ``path`` (a disc ``size_m`` wide)."""
+
+    id: Id
+    path: Annotated[list[Point], Len(1, 10_000)]
+    speed_mps: _bounded(0, 20) = 1.0  # type: ignore[valid-type]
+    size_m: _bounded(0.01, 20, lo_open=True) = 0.5  # type: ignore[valid-type]
+    start_s: _bounded(0, 86_400) = 0.0  # type: ignore[valid-type]
+    #: back and forth along the path for ever (false: stops at its end)
+    loop: Annotated[bool, Strict()] = False
+    #: returns like a reflector (a safety vest)
+    reflective: Annotated[bool, Strict()] = False
+
+
 class DisturbanceSpec(Strict_):
     #: multiplies the map's interference (sunlight) false returns per scan
     sunlight_scale: _bounded(0, 100) = 1.0  # type: ignore[valid-type]
     #: extra interference zones, as in the map
     interference: list[InterferenceSpec] = []
     lidar_outages: list[OutageSpec] = []
+    #: faults that lose the pose (issue 20)
+    slips: Annotated[list[SlipSpec], Len(0, 10_000)] = []
+    kidnaps: Annotated[list[KidnapSpec], Len(0, 1_000)] = []
+    movers: Annotated[list[MoverSpec], Len(0, 1_000)] = []
 
 
 class SimSpec(Strict_):
@@ -635,6 +683,18 @@ class ShinySpec(Strict_):
     width_m: _bounded(0.005, 2, lo_open=True) = 0.08  # type: ignore[valid-type]
 
 
+class DegradedSpec(Strict_):
+    id: Id
+    range_scale: _bounded(0, 1) = 0.5  # type: ignore[valid-type]
+
+
+class KnockedSpec(Strict_):
+    id: Id
+    at_s: _bounded(0, 86_400) = 0.0  # type: ignore[valid-type]
+    dx_m: _bounded(-100, 100) = 0.0  # type: ignore[valid-type]
+    dy_m: _bounded(-100, 100) = 0.0  # type: ignore[valid-type]
+
+
 class WorldSpec(Strict_):
     """What the lidar sees; the AGV's software keeps the plan (the mission's map and layout)."""
 
@@ -647,6 +707,10 @@ class WorldSpec(Strict_):
     shiny: Annotated[list[ShinySpec], Len(0, 10_000)] = []
     #: unmapped obstacles (pallets) that block the laser, as the map's obstacles
     obstacles: Annotated[list[ObstacleSpec], Len(0, 100_000)] = []
+    #: dirty reflectors: seen only up to this share of the reflector range
+    degraded: Annotated[list[DegradedSpec], Len(0, 100_000)] = []
+    #: reflectors knocked during the run: moved by (dx, dy) at time at_s
+    knocked: Annotated[list[KnockedSpec], Len(0, 100_000)] = []
 
 
 class MissionFile(Strict_):

@@ -16,7 +16,10 @@ from shapely import affinity
 
 from ..errors import InputError, Issue, did_you_mean
 
-__all__ = ["world_obstacles", "world_issues"]
+__all__ = ["world_obstacles", "world_issues", "fault_issues", "KIDNAP_NODE_TOL_M"]
+
+#: a kidnap's ``to`` must be this close to a node of the road graph (the AGV goes on from there)
+KIDNAP_NODE_TOL_M = 0.1
 
 
 def world_obstacles(specs: Sequence[Any], marked: Any, issues: list[Issue]) -> tuple[shapely.Polygon, ...]:
@@ -78,3 +81,55 @@ def world_issues(spec: Any, path: Path, marked: Any, topo: Any, plan: Any,
         seen.add(rid)
     obstacles = world_obstacles(w.obstacles, marked, issues)
     return as_built, obstacles, issues
+
+
+def fault_issues(spec: Any, marked: Any, topo: Any, world_ids: Sequence[str], n_goals: int) -> list[Issue]:
+    """Check the faults of a mission (``disturbance.slips``, ``kidnaps``, ``movers``,
+    ``world.degraded``, ``world.knocked``): located issues."""
+    import math
+
+    issues: list[Issue] = []
+    d = spec.disturbance
+    for k, s in enumerate(d.slips):
+        if (s.at is None) == (s.at_m is None):
+            issues.append(marked.issue(("disturbance", "slips", k), "give exactly one of 'at' or 'at_m'",
+                                       "at: [x, y] (where the vehicle passes) or at_m: D (after D metres driven)"))
+        elif s.dx_m == 0 and s.dy_m == 0 and s.dheading_deg == 0:
+            issues.append(marked.issue(("disturbance", "slips", k), "the slip moves nothing",
+                                       "set dx_m, dy_m or dheading_deg"))
+    for k, kd in enumerate(d.kidnaps):
+        if kd.after_goal > n_goals:
+            issues.append(marked.issue(("disturbance", "kidnaps", k, "after_goal"),
+                                       f"after_goal {kd.after_goal} but the mission has {n_goals} goal(s)",
+                                       f"use 1..{n_goals}"))
+        x, y = kd.to[0], kd.to[1]
+        best = min(topo.nodes, key=lambda n: math.hypot(n.x - x, n.y - y)) if topo.nodes else None
+        if best is None or math.hypot(best.x - x, best.y - y) > KIDNAP_NODE_TOL_M:
+            hint = (f"the nearest node is '{best.id}' at [{best.x:g}, {best.y:g}]" if best is not None
+                    else "the map has no nodes")
+            issues.append(marked.issue(("disturbance", "kidnaps", k, "to"),
+                                       f"[{x:g}, {y:g}] is not within {KIDNAP_NODE_TOL_M:g} m of a node "
+                                       "(the AGV goes on from a node)", hint))
+    seen: set[str] = set()
+    for k, m in enumerate(d.movers):
+        if m.id in seen:
+            issues.append(marked.issue(("disturbance", "movers", k, "id"), f"mover '{m.id}' is listed twice"))
+        seen.add(m.id)
+        if len(m.path) > 1 and m.speed_mps <= 0:
+            issues.append(marked.issue(("disturbance", "movers", k, "speed_mps"), "a mover with a path needs a speed",
+                                       "set speed_mps > 0, or give one point for a mover that stands"))
+    known = list(world_ids)
+    known_set = set(known)
+    for key in ("degraded", "knocked"):
+        twice: set[str] = set()
+        for k, e in enumerate(getattr(spec.world, key)):
+            if e.id not in known_set:
+                guess = did_you_mean(e.id, known)
+                issues.append(marked.issue(("world", key, k, "id"), f"unknown reflector '{e.id}' in the world's layout",
+                                           f"did you mean '{guess}'?" if guess else "use ids from `reflectorcli layout`"))
+            elif e.id in twice:
+                issues.append(marked.issue(("world", key, k, "id"), f"reflector '{e.id}' is listed twice"))
+            elif e.id in spec.world.missing:
+                issues.append(marked.issue(("world", key, k, "id"), f"reflector '{e.id}' is also listed as missing"))
+            twice.add(e.id)
+    return issues

@@ -53,6 +53,13 @@ class LegCounters:
     edge_guarded: int = 0
     #: fixes taken whose error against the truth lies outside their own 3-sigma ellipse (99.7 %)
     fix_outliers: int = 0
+    #: the software counted itself lost (an unconfirmed reset, refused scans, an announced kidnap)
+    lost_events: int = 0
+    #: standing global localizations: a unique answer (the estimate reset), or ambiguous
+    reloc_ok: int = 0
+    reloc_ambiguous: int = 0
+    #: resets and relocalizations to a pose further than 0.1 m from the truth (scoring)
+    wrong_resets: int = 0
     distance: float = 0.0
     time: float = 0.0
     final_error: float = math.nan

@@ -436,6 +436,11 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
 
     world_layout, world_obst, w_issues = world_issues(spec, path, marked, topo, layout, load_layout)
     issues += w_issues
+    if not w_issues:
+        from .checks import fault_issues
+
+        n_goals = sum(len(j) for j in spec.jobs) if spec.jobs is not None else len(spec.goals or ())
+        issues += fault_issues(spec, marked, topo, (world_layout or layout).ids, n_goals)
     if issues:
         raise InputError(issues)
 

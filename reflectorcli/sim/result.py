@@ -307,6 +307,14 @@ class RunResult:
     edge_guard: bool = True
     fix_outliers: int = 0
     fix_max_m: float = math.nan
+    # ---- faults (issue 20): lost events, relocalizations, wrong resets, the fault table, a safe stop
+    lost_events: int = 0
+    reloc_ok: int = 0
+    reloc_ambiguous: int = 0
+    wrong_resets: int = 0
+    faults: tuple[dict[str, Any], ...] = ()
+    #: why and where the AGV stopped safely (None: it did not)
+    stopped: dict[str, Any] | None = None
 
     @property
     def real_time_factor(self) -> float:
@@ -320,7 +328,8 @@ class RunResult:
               trace: Trace | None, limit_corrections: int, pid_saturated: int, wall_time_s: float,
               estimator: Estimate | None = None, calibrations: tuple[CalibrationRecord, ...] = (),
               fix_mode: str = "full", yaw_rate_loop: bool = True,
-              world: dict[str, Any] | None = None, edge_guard: bool = True) -> RunResult:
+              world: dict[str, Any] | None = None, edge_guard: bool = True,
+              faults: tuple[dict[str, Any], ...] = (), stopped: dict[str, Any] | None = None) -> RunResult:
         def total(k: str) -> int:
             return int(sum(getattr(c, k) for c in counts))
 
@@ -349,6 +358,8 @@ class RunResult:
             edge_returns=total("edge_returns"), edge_fixes=total("edge_fixes"), edge_guarded=total("edge_guarded"),
             edge_guard=edge_guard, fix_outliers=total("fix_outliers"),
             fix_max_m=math.sqrt(max(c.fix_err_max2 for c in counts)) if fixes else math.nan,
+            lost_events=total("lost_events"), reloc_ok=total("reloc_ok"), reloc_ambiguous=total("reloc_ambiguous"),
+            wrong_resets=total("wrong_resets"), faults=faults, stopped=stopped,
         )
 
     def summary(self) -> dict[str, Any]:
@@ -385,7 +396,12 @@ class RunResult:
                 "fix_outliers": self.fix_outliers,
                 "edge_returns": {"seen": self.edge_returns, "fixes_using": self.edge_fixes,
                                  "guard": self.edge_guard, "guarded": self.edge_guarded},
+                "lost_events": self.lost_events,
+                "relocalizations": {"ok": self.reloc_ok, "ambiguous": self.reloc_ambiguous},
+                "wrong_resets": self.wrong_resets,
             },
+            "faults": [dict(f) for f in self.faults],
+            "stopped": self.stopped,
             "final_position_error_m": _r(self.final_position_error_m),
             "world": self.world,
             "estimator": self.estimator.as_dict() if self.estimator is not None else None,

@@ -37,10 +37,14 @@ from .agv.control import RoadController
 from .agv.drive import OpenDrive, YawRateLoop
 from .agv.ekf import EkfNoise, PoseEKF
 from .agv.estimator import Calibration, EdgeGuard, MismatchHandler, TrackingLocalizer, calibrate, make_corner_localizer
-from .mission import Mission, Road, time_limit
+from .agv.recovery import Recovery
+from .counters import LegCounters
+from .faultlog import FaultLog
+from .mission import Mission, Road, Straight, plan_legs, time_limit
 from .result import CalibrationRecord, Estimate, LegResult, RunResult, TraceRecorder, leg_figures
 from .agv.scan import MovingCalibration, ScanHandler
-from .scoring import Scorer
+from .scoring import WRONG_RESET_M, Scorer
+from .truth.faults import build_faults
 from .truth.plant import Truth
 from .truth.sensors import Lidar, Pool, StepSensors, Zone
 from .truth.vehicle import Body, VehicleParams
@@ -170,11 +174,16 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     noise = EkfNoise(odometer=max(ss.odometer_noise, 1e-4), gyro=max(math.radians(ss.gyro_noise_deg_s), 1e-5),
                      compass=max(math.radians(ss.compass_noise_deg), 1e-4))
     scale_std = 0.02 if ls.estimate_odometer_scale else 0.0
-    truth = Truth(body, sensors, parts.lidar, noise=scan_noise, uniform=scan_uniform, mount_x=mx)
+    faults = build_faults(mission, parts.world.ids if parts.world is not None else tuple(mission.layout.ids),
+                          parts.lidar, seed)
+    truth = Truth(body, sensors, parts.lidar, noise=scan_noise, uniform=scan_uniform, mount_x=mx, faults=faults)
     handler = MismatchHandler(threshold=ls.mismatch_threshold_m, slow_speed=vs.slow_speed_mps,
                               max_fix_std=ls.max_fix_std_m, mount_x=mx, gate_chi2=ls.mismatch_gate_chi2)
     scans = ScanHandler(parts.localizer, parts.tracker.fresh(), handler, mount_x=mx, record=record_trace,
                         paper=ls.fix == "paper")
+    recovery = scans.recovery = Recovery(global_localizer(mission) if ls.relocalize else None, enabled=ls.relocalize,
+                                         max_slip=ls.max_slip_m, lost_after=ls.lost_after_refused, mount_x=mx,
+                                         miss_prob=ss.miss_prob)
     t = 0.0
     calibrations: list[tuple[int, str, str, Calibration, float]] = []  # job, node, mode, result, speed
     if spec.start.case == "return_path":
@@ -207,22 +216,111 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                    plan_array=parts.world.plan_index if parts.world is not None else None)
     trace = TraceRecorder() if record_trace else None
     deg = math.degrees
-
+    log = FaultLog()
+    kidnaps = {k.after_goal: k for k in spec.disturbance.kidnaps}
+    stopped: dict[str, Any] | None = None
+    if faults is not None:
+        log.world(faults, parts.world)
     timed_out = False
+
+    def hold(lc: LegCounters, li: int, road: Road | None, driving: bool) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Stop where it is and stand for ``calibration_scans`` scans: the standing scans' readings."""
+        nonlocal t, next_scan, timed_out
+        standing: list[tuple[np.ndarray, np.ndarray]] = []
+        while len(standing) < ls.calibration_scans:
+            if t >= t_max:
+                timed_out = True
+                return standing
+            wc = drive.update(0.0, est.rate)
+            reading = truth.step(t, 0.0, wc)
+            t += dt
+            est.predict(*reading)
+            if tap is not None:
+                tap(t, body, reading, est)
+            off = score.step(body.x, body.y, body.heading, est.x, est.y, road, lc)
+            events = ""
+            if t + 1e-9 >= next_scan:
+                next_scan += scan_period
+                sc = truth.scan(t)
+                est.cycle()
+                lc.scans += 1
+                lc.no_fix += 1
+                wv, ww = truth.encoders()
+                if abs(wv) < 1e-6 and abs(ww) < 1e-6:  # the wheel encoders say it stands
+                    standing.append((sc.ranges, sc.bearings))
+                    events = "scan;standing" if record_trace else ""
+            if trace is not None:
+                trace.record(t, body.x, body.y, body.heading, est.x, est.y, est.heading, off,
+                             road.offset(est.x, est.y) if (driving and road is not None) else math.nan, 0.0, wc,
+                             ctrl.delta, "stop", li, events, deg(est.gyro_bias), deg(est.compass_bias), est.scale)
+        return standing
+
+    def relocalize(lc: LegCounters, li: int, road: Road | None, driving: bool) -> bool:
+        """Lost: stop, localize globally from standing scans; True when the estimate was reset."""
+        nonlocal stopped
+        standing = hold(lc, li, road, driving)
+        if timed_out:
+            return False
+        assert recovery is not None
+        ans = recovery.relocalize(standing)
+        if ans.ok:
+            est.reset(ans.pose, ans.cov)
+            lc.reloc_ok += 1
+            wrong = math.hypot(ans.pose[0] - body.x, ans.pose[1] - body.y) > WRONG_RESET_M
+            lc.wrong_resets += wrong
+            log.resolved(t, not wrong)
+            if trace is not None:
+                trace.add_event("relocalized")
+            return True
+        if ans.reason == "ambiguous":
+            lc.reloc_ambiguous += 1
+        stopped = {"reason": ans.reason, "lost": recovery.reason,
+                   "at": [round(body.x, 4), round(body.y, 4)],
+                   "alike": [[round(a[0], 4), round(a[1], 4), round(math.degrees(a[2]), 3)] for a in ans.alike]}
+        log.resolved(t, False)
+        if trace is not None:
+            trace.add_event(f"safe_stop:{ans.reason}")
+        return False
+
+    def replan(li: int) -> bool:
+        """The route from the node nearest the (relocalized) estimate through the goals of legs
+        ``li`` on; False (a safe stop) when there is none."""
+        nonlocal stopped
+        node = min(topo.nodes, key=lambda n: (n.x - est.x) ** 2 + (n.y - est.y) ** 2)
+        goals = [mission.legs[k].goal for k in range(li, len(mission.legs))]
+        legs_new, problems = plan_legs(topo, node.id, goals)
+        if problems or len(legs_new) != len(goals):
+            stopped = {"reason": "no_route", "lost": "", "at": [round(body.x, 4), round(body.y, 4)], "alike": []}
+            return False
+        hop = hop_straight((est.x, est.y), (node.x, node.y), topo.road_width)
+        for k, lg in enumerate(legs_new):
+            route[li + k] = ((hop,) if (k == 0 and hop is not None) else ()) + lg.straights
+        return True
+
     job = 0
     arriving = spec.start.case == "return_path"
-    for li, leg in enumerate(mission.legs):
-        if leg.job != job:
-            # the next job starts where the last ended: the previous-target case, estimate carried over
-            job = leg.job
-            node = topo.node(leg.start)
-            t = _calibrate_at_rest(mission, parts, truth, est, (node.x, node.y, est.heading), mx, t, calibrations,
-                                   job=job, node=node.id, tap=tap)
-            next_scan = t
-        lc = score.begin_leg(li)
-        t_leg0 = t
-        d_leg0 = body.distance
-        for straight in leg.straights:
+    route: dict[int, tuple[Any, ...]] = {}  # straights replanned after a relocalization, by leg
+    begun: dict[int, tuple[float, float]] = {}
+    li = 0
+    n_legs = len(mission.legs)
+    while li < n_legs:
+        leg = mission.legs[li]
+        if li not in begun:
+            if leg.job != job:
+                # the next job starts where the last ended: the previous-target case, estimate carried over
+                job = leg.job
+                node = topo.node(leg.start)
+                t = _calibrate_at_rest(mission, parts, truth, est, (node.x, node.y, est.heading), mx, t, calibrations,
+                                       job=job, node=node.id, tap=tap)
+                next_scan = t
+            lc = score.begin_leg(li)
+            begun[li] = (t, body.distance)
+        lc = score.legs[li]
+        t_leg0, d_leg0 = begun[li]
+        lost = False
+        road = None
+        driving = False
+        for straight in route.get(li, leg.straights):
             road = Road(straight)
             # --- turn on the spot to the straight's direction, then drive it
             for driving in (False, True):
@@ -258,6 +356,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                     est.predict(*reading)
                     if tap is not None:
                         tap(t, body, reading, est)
+                    if truth.slipped:
+                        log.slip(t, faults)
                     off = score.step(body.x, body.y, body.heading, est.x, est.y, on_road, lc)
                     # ---- a lidar scan: fix, decision, and the road-centring correction
                     events = ""
@@ -265,16 +365,23 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         next_scan += scan_period
                         moving = scans.moving is not None and scans.moving.active
                         sc = truth.scan(t)
-                        speed = body.v  # the wheel encoders' speed
+                        speed = truth.encoders()[0]  # the wheel encoders' speed
                         out = scans.handle(sc.ranges, sc.bearings, speed, est, lc)
                         lx, ly, _lh = truth.lidar_pose()
                         score.scan(out, sc.truth, sc.clean, sc.ranges, sc.bearings, body.x, body.y, lx, ly, lc)
                         events = out.events
+                        action = out.decision.action
+                        if log.pending and action in ("mismatch", "lost"):
+                            log.detected(t)
+                        if action == "reset" and log.pending:
+                            log.resolved(t, math.hypot(est.x - body.x, est.y - body.y) <= WRONG_RESET_M)
                         if moving and not scans.moving.active:  # type: ignore[union-attr]
                             calibrations.append((job, start.id, "on_the_move", scans.moving.result,  # type: ignore
                                                  scans.moving.speed))  # type: ignore[union-attr]
-                        if driving and not ctrl.on_scan(out.prior, out.fix_pose, out.fix,
-                                                        (est.x, est.y, est.heading), speed):
+                        if action == "lost":
+                            lost = True
+                        elif driving and not ctrl.on_scan(out.prior, out.fix_pose, out.fix,
+                                                          (est.x, est.y, est.heading), speed):
                             lc.kalman_rejected += 1
                             if record_trace:
                                 events += ";kalman_reject"
@@ -283,19 +390,48 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                                      road.offset(est.x, est.y) if driving else math.nan, vc, wc, ctrl.delta,
                                      "drive" if driving else "turn", li, events, deg(est.gyro_bias),
                                      deg(est.compass_bias), est.scale)
-                if timed_out:
+                    if lost:
+                        break
+                if timed_out or lost:
                     break
-            if timed_out:
+            if timed_out or lost:
                 break
+        if lost and not timed_out:
+            # lost: stop, localize globally standing; go on from the nearest node, or stop safely
+            if relocalize(lc, li, road, driving) and replan(li):
+                drive.reset()
+                continue
         goal = topo.node(leg.goal)
         lc.final_error = math.hypot(body.x - goal.x, body.y - goal.y)
-        lc.reached = (not timed_out) and lc.final_error <= spec.sim.goal_tolerance_m
+        lc.reached = (not timed_out) and stopped is None and lc.final_error <= spec.sim.goal_tolerance_m
         lc.time = t - t_leg0
         lc.distance = body.distance - d_leg0
-        if trace is not None:
+        if trace is not None and stopped is None:
             trace.add_event(f"goal {leg.goal}")
-        if timed_out:
+        if timed_out or stopped is not None:
             break
+        kd = kidnaps.pop(li + 1, None)
+        if kd is not None:
+            # carried while stopped after this goal
+            log.kidnap(t, (body.x, body.y), kd.announced)
+            truth.carry((kd.to[0], kd.to[1], math.radians(kd.to[2])))
+            if trace is not None:
+                trace.add_event("kidnapped")
+            if kd.announced and recovery is not None and recovery.enabled and li + 1 < n_legs:
+                # the software is told its pose is unknown: it localizes globally before it goes on
+                nxt = score.legs[li + 1]
+                nxt.lost_events += 1
+                recovery.reason = "announced kidnap"
+                log.detected(t)
+                score.begin_leg(li + 1)
+                begun[li + 1] = (t, body.distance)
+                if not (relocalize(nxt, li + 1, None, False) and replan(li + 1)):
+                    g = topo.node(mission.legs[li + 1].goal)
+                    nxt.final_error = math.hypot(body.x - g.x, body.y - g.y)
+                    nxt.time = 0.0
+                    break
+                drive.reset()
+        li += 1
     if scans.moving is not None and scans.moving.active:
         calibrations.append((0, start.id, "on_the_move",
                              Calibration(False, est.x, est.y, est.heading, scans.moving.tried, 0,
@@ -305,7 +441,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     goal_id = mission.legs[-1].goal if mission.legs else topo.node(spec.start.node).id
     gnode = topo.node(goal_id)
     final_err = math.hypot(body.x - gnode.x, body.y - gnode.y)
-    reached = (not timed_out) and all(lc.reached for lc in score.legs)
+    reached = (not timed_out) and stopped is None and all(lc.reached for lc in score.legs)
     if not mission.legs:
         reached = final_err <= spec.sim.goal_tolerance_m
     off_a, head_a, str_a = np.asarray(score.offsets), np.asarray(score.headings), np.asarray(score.straight, bool)
@@ -330,7 +466,8 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
         wall_time_s=time.perf_counter() - t_wall, estimator=estimator, calibrations=calib_records,
         fix_mode=ls.fix, yaw_rate_loop=vs.yaw_rate_loop,
         world=parts.world.summary() if parts.world is not None else None,
-        edge_guard=ls.edge_guard,
+        edge_guard=ls.edge_guard, faults=tuple(log.finish(reached and not score.off_road and stopped is None)),
+        stopped=stopped,
     )
 
 
@@ -387,3 +524,32 @@ def _calibrate_at_rest(mission: Mission, parts: _Parts, truth: Truth, est: PoseE
 def _readings(sc: Any) -> tuple[np.ndarray, np.ndarray]:
     """What crosses from a truth scan to the software: its ranges and bearings."""
     return sc.ranges, sc.bearings
+
+
+def hop_straight(at: tuple[float, float], node: tuple[float, float], width: float) -> Straight | None:
+    """The short straight from where the AGV stands (relocalized) to the node it goes on from:
+    along the axis of the larger difference (roads are axis-parallel), None when it is there."""
+    dx, dy = node[0] - at[0], node[1] - at[1]
+    if math.hypot(dx, dy) < 0.02:
+        return None
+    if abs(dx) >= abs(dy):
+        a = (at[0], node[1])
+        heading = 0.0 if dx >= 0 else math.pi
+    else:
+        a = (node[0], at[1])
+        heading = math.pi / 2 if dy >= 0 else -math.pi / 2
+    return Straight(a, node, heading, width, ())
+
+
+def global_localizer(mission: Mission) -> Any:
+    """The software's global localizer over its own map (the plan), cached on the mission; None
+    when the localizer package has none."""
+    key = "global_localizer"
+    if key not in mission.cache:
+        try:
+            from reflectorcli.localize import GlobalLocalizer
+        except ImportError:
+            mission.cache[key] = None
+        else:
+            mission.cache[key] = GlobalLocalizer.from_layout(mission.layout, mission.topo.lidar)
+    return mission.cache[key]

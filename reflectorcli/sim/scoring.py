@@ -24,10 +24,12 @@ from .agv.scan import ScanOutcome, paper_pair
 from .counters import LegCounters
 from .mission import Road
 
-__all__ = ["LegCounters", "Scorer", "PAPER_EVERY", "paper_pose", "matched", "outside_3sigma"]
+__all__ = ["LegCounters", "Scorer", "PAPER_EVERY", "WRONG_RESET_M", "paper_pose", "matched", "outside_3sigma"]
 
 #: every this many fixed scans, the paper's two-reflector fix is computed beside the full fix
 PAPER_EVERY = 10
+#: a reset or relocalization to a pose further than this from the truth is a wrong reset
+WRONG_RESET_M = 0.1
 
 _PI = math.pi
 
@@ -122,7 +124,9 @@ class Scorer:
                     leg.paper_err2 += (ppose[0] - lidar_x) ** 2 + (ppose[1] - lidar_y) ** 2
                     leg.full_err2 += (fix.x - lidar_x) ** 2 + (fix.y - lidar_y) ** 2
         dec = out.decision
-        if dec.action != "none":
+        if dec.action == "reset" and math.hypot(dec.x - x, dec.y - y) > WRONG_RESET_M:
+            leg.wrong_resets += 1
+        if dec.action not in ("none", "lost"):
             fex = dec.x - x
             fey = dec.y - y
             e2 = fex * fex + fey * fey

@@ -24,6 +24,7 @@ from reflectorcli.localize.localizer import Localizer, two_reflector_fix
 
 from .ekf import PoseEKF
 from .estimator import Calibration, FixDecision, MismatchHandler, TrackFix, TrackingLocalizer
+from .recovery import Recovery
 from ..counters import LegCounters
 
 __all__ = ["NavFix", "MovingCalibration", "ScanOutcome", "ScanHandler", "paper_pair", "paper_nav_fix",
@@ -172,6 +173,8 @@ class ScanHandler:
         self.gate_heading = math.radians(0.2)
         #: the return path's calibration on the move, while it runs
         self.moving: MovingCalibration | None = None
+        #: the lost-pose logic (None: the paper's path as it is)
+        self.recovery: Recovery | None = None
 
     @property
     def slow(self) -> bool:
@@ -211,6 +214,19 @@ class ScanHandler:
         dec = self.handler.decide(nav, prior, speed, d2)
         events = "scan" if self.record else ""
         action = dec.action
+        rec = self.recovery
+        if rec is not None and rec.enabled:
+            if action == "reset" and ref is not None and not rec.confirm(ranges, bearings, est, ref):
+                action = dec.action = "lost"
+            elif rec.scan(len(ranges), action != "none"):
+                action = dec.action = "lost"
+            if action == "lost":
+                lc.lost_events += 1
+                self.handler.slow = False
+                self.handler._pending = None
+                if self.record:
+                    events += ";lost"
+                return ScanOutcome(prior, dec, nav, events, fix, ref, cov_ref)
         if action == "none":
             lc.no_fix += 1
             if self.record:

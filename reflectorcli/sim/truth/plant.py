@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+from .faults import Faults
 from .sensors import Lidar, Pool, Scan, StepSensors
 from .vehicle import Body
 
@@ -20,21 +21,28 @@ __all__ = ["Truth"]
 class Truth:
     """The vehicle and its sensors on simulated time."""
 
-    __slots__ = ("body", "sensors", "lidar", "noise", "uniform", "mount_x")
+    __slots__ = ("body", "sensors", "lidar", "noise", "uniform", "mount_x", "faults", "slipped")
 
     def __init__(self, body: Body, sensors: StepSensors, lidar: Lidar, *, noise: Pool, uniform: Pool,
-                 mount_x: float) -> None:
+                 mount_x: float, faults: Faults | None = None) -> None:
         self.body = body
         self.sensors = sensors
         self.lidar = lidar
         self.noise, self.uniform = noise, uniform
         self.mount_x = mount_x
+        self.faults = faults
+        #: a slip happened in the last step
+        self.slipped = False
 
     def step(self, t: float, v_cmd: float, w_cmd: float) -> tuple[float, float, float]:
-        """Move the body one step by the drive's commands; the odometer, gyro and compass readings."""
+        """Move the body one step by the drive's commands; the odometer, gyro and compass readings
+        (of the move; a slip due in the step happens after them, unsensed)."""
         body = self.body
         w_true = body.step(t, v_cmd, w_cmd)
-        return self.sensors.read(body.v, w_true, body.heading)
+        reading = self.sensors.read(body.v, w_true, body.heading)
+        if self.faults is not None and self.faults.slips:
+            self.slipped = self.faults.step(t + self.sensors.dt, body)
+        return reading
 
     def stand(self) -> tuple[float, float, float]:
         """The step sensors' readings of one step standing still."""
@@ -52,4 +60,12 @@ class Truth:
     def scan(self, t: float = 0.0) -> Scan:
         """One lidar scan from the true lidar pose at time ``t``."""
         lx, ly, h = self.lidar_pose()
-        return self.lidar.scan(lx, ly, h, self.noise, self.uniform)
+        sc = self.lidar.scan(lx, ly, h, self.noise, self.uniform)
+        f = self.faults
+        if f is not None and f.acts_on_scans:
+            sc = f.scan(sc, t, lx, ly, h, self.lidar.xy)
+        return sc
+
+    def carry(self, to: tuple[float, float, float]) -> None:
+        """A kidnap: the stopped vehicle is carried to ``to`` (x, y, heading in radians)."""
+        Faults.carry(self.body, to)
