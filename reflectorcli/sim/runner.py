@@ -183,7 +183,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
                         paper=ls.fix == "paper")
     recovery = scans.recovery = Recovery(global_localizer(mission) if ls.relocalize else None, enabled=ls.relocalize,
                                          max_slip=ls.max_slip_m, lost_after=ls.lost_after_refused, mount_x=mx,
-                                         miss_prob=ss.miss_prob)
+                                         miss_prob=ss.miss_prob, clean=parts.localizer)
     t = 0.0
     calibrations: list[tuple[int, str, str, Calibration, float]] = []  # job, node, mode, result, speed
     if spec.start.case == "return_path":
@@ -551,5 +551,5 @@ def global_localizer(mission: Mission) -> Any:
         except ImportError:
             mission.cache[key] = None
         else:
-            mission.cache[key] = GlobalLocalizer.from_layout(mission.layout, mission.topo.lidar)
+            mission.cache[key] = GlobalLocalizer.from_layout(mission.layout, mission.topo.lidar, topo=mission.topo)
     return mission.cache[key]

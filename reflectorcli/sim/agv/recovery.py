@@ -3,8 +3,8 @@
 - A **reset** of dead reckoning (the paper's mismatch path: slow down, two agreeing fixes at low
   speed) is accepted only when the global localizer confirms the fix: asked for the poses that
   explain the scan within what the estimate's uncertainty (3 sigma) and a credible slip
-  (``localization.max_slip_m``) allow of the estimate, it answers one pose, within
-  :data:`CONFIRM_TOL_M` of the fix. Otherwise the AGV is **lost**. (Without a global localizer
+  (``localization.max_slip_m``) allow of the estimate (plus :data:`CONFIRM_TOL_M`), it answers
+  one pose, within :data:`CONFIRM_TOL_M` of the fix. Otherwise the AGV is **lost**. (Without a global localizer
   the refix consistency at slow speed is the confirmation, as in the paper.)
 - ``localization.lost_after_refused`` consecutive scans whose fix is refused (three returns or
   more and no usable fix) make it lost too, and so does an announced kidnap (power-on, manual
@@ -42,7 +42,7 @@ class GlobalLocalizing(Protocol):
     """What the recovery needs of the global localizer (``reflectorcli.localize.GlobalLocalizer``)."""
 
     def localize(self, ranges_m: np.ndarray, bearings_rad: np.ndarray, *, miss_prob: float = 0.0,
-                 near: tuple[float, float] | None = None, radius_m: float | None = None,
+                 near: tuple[float, float, float] | None = None, radius_m: float | None = None,
                  heading_tol_rad: float | None = None, **kw: Any) -> Any: ...
 
 
@@ -63,8 +63,10 @@ class Recovery:
     """The software's lost-pose logic: reset confirmation, refused-scan count, relocalization."""
 
     def __init__(self, glob: GlobalLocalizing | None, *, enabled: bool, max_slip: float, lost_after: int,
-                 mount_x: float, miss_prob: float) -> None:
+                 mount_x: float, miss_prob: float, clean: Any = None) -> None:
         self.glob = glob
+        #: the software's full localizer with the edge filter (cleans a scan of biased echoes)
+        self.clean = clean
         self.enabled = enabled
         self.max_slip = max_slip
         self.lost_after = lost_after
@@ -81,12 +83,13 @@ class Recovery:
         if not self.enabled or self.glob is None:
             return True  # without a global localizer the paper's refix consistency is the confirmation
         std = est.std()
-        pos = 3.0 * math.hypot(float(std[0]), float(std[1])) + self.max_slip
+        # the region: the estimate's 3 sigma, a credible slip, and the confirmation's own tolerance
+        pos = 3.0 * math.hypot(float(std[0]), float(std[1])) + self.max_slip + CONFIRM_TOL_M
         head = 3.0 * float(std[2]) + math.radians(10.0)
         m = self.mount_x
         x, y, h = est.x, est.y, est.heading
-        res = self.glob.localize(ranges, bearings, miss_prob=self.miss_prob,
-                                 near=(x + m * math.cos(h), y + m * math.sin(h)), radius_m=pos, heading_tol_rad=head)
+        res = self._global(ranges, bearings, near=(x + m * math.cos(h), y + m * math.sin(h), h), radius_m=pos,
+                           heading_tol_rad=head)
         if not res.ok:
             self.reason = f"reset refused: {res.reason or 'no answer'} within {pos:.2f} m of the estimate"
             return False
@@ -96,6 +99,25 @@ class Recovery:
             self.reason = "reset refused: the global answer is elsewhere than the fix"
             return False
         return True
+
+    def _global(self, r: np.ndarray, b: np.ndarray, **kw: Any) -> Any:
+        """The global localizer's answer on a scan; when it finds no pose that explains the whole
+        scan, the scan is cleaned of what the software's edge
+        filter leaves out at that pose (rule 5's biased echoes, which it counts as unexplained)
+        and asked again: the answer, ambiguous or not, is then on the clean detections."""
+        assert self.glob is not None
+        res = self.glob.localize(r, b, miss_prob=self.miss_prob, **kw)
+        if res.ok or res.reason != "no_match" or self.clean is None or not getattr(res, "hypotheses", None):
+            return res
+        f = self.clean.locate(res.hypotheses[0].pose, r, b)
+        if not f.ok:
+            return res
+        assoc = np.asarray(f.assoc, dtype=np.int64)
+        det = np.flatnonzero(assoc >= 0)
+        if len(assoc) != len(r) or len(det) < 3 or len(det) == len(r):
+            return res
+        return self.glob.localize(np.ascontiguousarray(r[det]), np.ascontiguousarray(b[det]),
+                                  miss_prob=self.miss_prob, **kw)
 
     def scan(self, n_returns: int, fixed: bool) -> bool:
         """Count one scan (``fixed``: its fix was used); True when the AGV is now lost."""
@@ -119,7 +141,7 @@ class Recovery:
         covs: list[np.ndarray] = []
         first_bad: Any = None
         for r, b in scans:
-            res = self.glob.localize(r, b, miss_prob=self.miss_prob)
+            res = self._global(r, b)
             if res.ok:
                 poses.append(tuple(float(v) for v in res.pose))  # type: ignore[arg-type]
                 covs.append(np.asarray(res.cov, dtype=float))
