@@ -95,9 +95,16 @@ def batch_cmd(
             the_study, values = chosen
             level_sets, note = study_level_sets(mission, the_study, values)
         check_overrides(mission, ranges, level_sets)
-        tasks = [t for fixed in level_sets for t in plan_runs(base, runs, ranges=ranges, fixed=fixed,
+        draws = dict(ranges)
+        if chosen is not None and chosen[0].name == "faults":  # each run draws where its slip happens
+            from reflectorcli.studies.faults import fault_level_sets
+
+            _sets, extra, _note = fault_level_sets(mission, chosen[1])
+            check_overrides(mission, None, [{**fx, p: v} for fx in level_sets for p, r in extra.items() for v in r])
+            draws.update(extra)
+        tasks = [t for fixed in level_sets for t in plan_runs(base, runs, ranges=draws, fixed=fixed,
                                                                    scheme=None if scheme is None else scheme.value)]
-        over_paths = sorted(set(ranges) | {p for f in level_sets for p, v in f.items() if isinstance(v, (int, float))})
+        over_paths = sorted(set(draws) | {p for f in level_sets for p, v in f.items() if isinstance(v, (int, float))})
         executor = make_executor(workers, scheduler)
         log = None
         with executor:
@@ -132,8 +139,13 @@ def batch_cmd(
             for k, v in enumerate(values):
                 recs = [r for r in result.records if _level_index(r, level_sets) == k]
                 scheme_of = level_sets[k].get("control.scheme")  # the grid study sweeps both schemes
+                extra_f: dict[str, Any] = {}
+                if the_study.name == "faults":
+                    from reflectorcli.studies.faults import fault_rates
+
+                    extra_f = {"faults": fault_rates(recs)}
                 per_level.append({"level": v, **({"scheme": scheme_of} if scheme_of else {}),
-                                  **aggregate(recs, planned=runs)})
+                                  **aggregate(recs, planned=runs), **extra_f})
             study_obj = {"study": the_study.name, "parameter": the_study.path, "label": the_study.label,
                          "note": note, "levels": per_level}
             stats["study"] = study_obj

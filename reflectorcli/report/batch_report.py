@@ -72,7 +72,10 @@ def batch_summary(stats: Mapping[str, Any], *, mission: str, executor: str = "",
 
 
 def study_summary(study: Mapping[str, Any], *, mission: str) -> RenderableType:
-    """One row per level of a robustness study: success rate and errors against the level."""
+    """One row per level of a robustness study: success rate and errors against the level (the
+    faults study: its four outcomes)."""
+    if study["study"] == "faults":
+        return _faults_summary(study, mission=mission)
     table = Table(show_edge=False, title=f"Study '{study['study']}' of {mission}: {study['parameter']} = "
                   f"{study['label']}", title_justify="left")
     table.add_column("level", justify="right")
@@ -89,6 +92,20 @@ def study_summary(study: Mapping[str, Any], *, mission: str) -> RenderableType:
                       _m(lv["cross_track_max_m"]["max"]), _m(lv["position_rms_m"]["p50"]),
                       _m(lv["position_rms_m"]["p95"]), _m(lv["false_returns"]["mean"], 0),
                       _m(lv["false_rejected"]["mean"], 0), _m(lv["mismatch_events"]["mean"], 2),
+                      str(len(lv["errors"])))
+    return table
+
+
+def _faults_summary(study: Mapping[str, Any], *, mission: str) -> RenderableType:
+    table = Table(show_edge=False, title=f"Study 'faults' of {mission}: {study['label']}", title_justify="left")
+    for col in ("slip m", "runs", "goal reached", "safe stop", "wrong reset", "off road", "lost events",
+                "relocalized", "raised"):
+        table.add_column(col, justify="right")
+    for lv in study["levels"]:
+        f = lv["faults"]
+        r = f["rates"]
+        table.add_row(f"{lv['level']:g}", str(f["runs"]), _pct(r["reached"]), _pct(r["safe_stop"]),
+                      _pct(r["wrong_reset"]), _pct(r["off_road"]), str(f["lost_events"]), str(f["relocalizations_ok"]),
                       str(len(lv["errors"])))
     return table
 
@@ -164,6 +181,19 @@ def plot_study(study: Mapping[str, Any], path: str | os.PathLike[str], *, title:
     import matplotlib.pyplot as plt
 
     levels = [lv["level"] for lv in study["levels"]]
+    if study["study"] == "faults":
+        fig, ax = plt.subplots(figsize=(6.5, 3.8), dpi=100)
+        for key, label, color, mk in (("reached", "goal reached", "#2e7d32", "o"), ("safe_stop", "safe stop", "#f9a825", "s"),
+                                      ("wrong_reset", "wrong reset", "#c62828", "x"), ("off_road", "off road", "#6a1b9a", "^")):
+            ax.plot(levels, [100 * (lv["faults"]["rates"][key] or 0.0) for lv in study["levels"]], marker=mk,
+                    color=color, label=label)
+        ax.set_ylim(-5, 105)
+        ax.set_ylabel("runs [%]")
+        ax.set_xlabel(study["label"])
+        ax.legend(fontsize=8, frameon=False)
+        fig.suptitle(title)
+        save_figure(fig, path)
+        return
 
     def col(key: str, q: str) -> list[float]:
         return [math.nan if lv[key][q] is None else 1000.0 * lv[key][q] for lv in study["levels"]]

@@ -44,6 +44,7 @@ class StudyName(StrEnum):
     SUNLIGHT = "sunlight"
     MECHANICAL = "mechanical"
     GRID = "grid"
+    FAULTS = "faults"
 
 
 #: Built-in robustness studies (``batch --study NAME``), by name.
@@ -88,6 +89,11 @@ def study_level_sets(mission: Any, study: Study, levels: Sequence[float]) -> tup
     """
     if study.name == "grid":
         return grid_level_sets(mission, levels)
+    if study.name == "faults":
+        from .faults import fault_level_sets
+
+        sets, _draws, note_f = fault_level_sets(mission, levels)
+        return sets, note_f
     base: dict[str, Any] = {}
     note = None
     if study.name == "sunlight":
@@ -109,6 +115,9 @@ GRID_SCHEMES = ("limit", "pid")
 STUDIES[StudyName.GRID.value] = Study(StudyName.GRID.value, "grid.spacing_m", (0.5, 1.0, 2.0),
                                       "grid spacing (m) of a study map, each with both schemes")
 _GRID_DIRS: list[Any] = []
+#: ``batch --study faults`` (issue 20): a forward slip of the level's size at a random place
+STUDIES[StudyName.FAULTS.value] = Study(StudyName.FAULTS.value, "disturbance.slips", (0.1, 0.3, 0.6, 1.0),
+                                        "slip (m, forward) at a random place along the route")
 
 
 def grid_study_map(spacing: float, template: Any) -> dict[str, Any]:
