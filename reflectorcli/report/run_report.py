@@ -85,7 +85,40 @@ def run_summary(mission: Mission, result: RunResult) -> RenderableType:
     paper = Text(f"the paper's two-reflector fix on {result.paper_scans} sampled scans: {result.paper_fixes} fixes, "
                  f"RMS {_mm(result.paper_fix_rms_m)} mm against {_mm(result.full_fix_rms_same_scans_m)} mm for the "
                  "full fix on the same scans")
-    return Group(head, verdict, calib, tr, lo, est, paper)
+    return Group(head, verdict, calib, tr, lo, est, paper, *fault_parts(result))
+
+
+def fault_parts(result: RunResult) -> list[RenderableType]:
+    """The faults of the run and how each ended, the recovery counts and a safe stop (nothing
+    for a run without faults or recovery events)."""
+    parts: list[RenderableType] = []
+    if result.faults:
+        ft = Table(title="Faults: when and where they happened, how long until the AGV noticed, how each ended",
+                   title_justify="left", show_edge=False)
+        for col in ("kind", "id", "t s", "at", "noticed after s", "ended"):
+            ft.add_column(col, justify="right" if col in ("t s", "noticed after s") else "left")
+        for f in result.faults:
+            at = f.get("at")
+            ended = f.get("recovered")
+            ft.add_row(str(f["kind"]) + (" (announced)" if f.get("announced") else ""), str(f.get("id", "")),
+                       f"{f['t_s']:.2f}", f"{at[0]:.2f}, {at[1]:.2f}" if at else "",
+                       "" if f.get("detected_after_s") is None else f"{f['detected_after_s']:.2f}",
+                       Text("recovered", style="green") if ended else Text("not recovered", style="bold red"))
+        parts.append(ft)
+    if result.faults or result.lost_events or result.stopped is not None:
+        parts.append(Text(f"recovery: {result.lost_events} lost events, {result.reloc_ok} relocalizations "
+                          f"({result.reloc_ambiguous} ambiguous), {result.wrong_resets} wrong resets, "
+                          f"{result.wrong_associations} scans with a wrong association",
+                          style="bold red" if result.wrong_resets else ""))
+    st = result.stopped
+    if st is not None:
+        alike = st.get("alike") or []
+        parts.append(Text(f"safe stop at {st['at'][0]:.2f}, {st['at'][1]:.2f}: {st['reason']}"
+                          + (f" ({st['lost']})" if st.get("lost") else "")
+                          + (f"; {len(alike)} look-alike poses, first " + ", ".join(
+                              f"[{a[0]:.2f}, {a[1]:.2f}, {a[2]:.0f}°]" for a in alike[:3]) if alike else ""),
+                          style="bold yellow"))
+    return parts
 
 
 def write_trace(result: RunResult, path: str | os.PathLike[str]) -> None:

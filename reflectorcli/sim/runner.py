@@ -53,6 +53,8 @@ from .truth.world import World, mission_world
 __all__ = ["SCHEMES", "simulate", "time_limit", "resolve_scheme", "sim_parts", "vehicle_params"]
 
 SCHEMES = SCHEME_NAMES
+#: the pose covariance of a lost estimate (10 m, 1 rad): the upper triangle xx, xy, xh, yy, yh, hh
+LOST_POSE_COV = (100.0, 0.0, 0.0, 100.0, 0.0, 1.0)
 #: step noises drawn at a time (odometer, gyro, compass per step)
 _STEP_BLOCK = 3 * 1024
 #: scan noises drawn at a time (the lidar kernel reserves a scan's worth and takes what it uses)
@@ -222,16 +224,23 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     if faults is not None:
         log.world(faults, parts.world)
     timed_out = False
+    if calibrations and not calibrations[0][3].ok and not spec.start.assume_pose:
+        # issue 23: a failed calibration at the start node ends the run (placement errors in the
+        # world, a missing corner reflector) unless the mission says to go on from the node's pose
+        cal = calibrations[0][3]
+        stopped = {"reason": "calibration_failed", "lost": cal.reason, "at": [round(body.x, 4), round(body.y, 4)],
+                   "alike": [], "fixes": cal.fixes, "scans": cal.scans}
 
     def hold(lc: LegCounters, li: int, road: Road | None, driving: bool) -> list[tuple[np.ndarray, np.ndarray]]:
         """Stop where it is and stand for ``calibration_scans`` scans: the standing scans' readings."""
         nonlocal t, next_scan, timed_out
         standing: list[tuple[np.ndarray, np.ndarray]] = []
+        drive.reset()
+        wc = 0.0  # both wheels stopped: no yaw-rate loop while it stands
         while len(standing) < ls.calibration_scans:
             if t >= t_max:
                 timed_out = True
                 return standing
-            wc = drive.update(0.0, est.rate)
             reading = truth.step(t, 0.0, wc)
             t += dt
             est.predict(*reading)
@@ -258,6 +267,9 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     def relocalize(lc: LegCounters, li: int, road: Road | None, driving: bool) -> bool:
         """Lost: stop, localize globally from standing scans; True when the estimate was reset."""
         nonlocal stopped
+        # the software knows it does not know its pose: the compass then corrects the heading, not
+        # its bias, while it stands
+        est.reset((est.x, est.y, est.heading), LOST_POSE_COV)
         standing = hold(lc, li, road, driving)
         if timed_out:
             return False
@@ -303,7 +315,7 @@ def simulate(mission: Mission, *, seed: int | None = None, scheme: str | None = 
     begun: dict[int, tuple[float, float]] = {}
     li = 0
     n_legs = len(mission.legs)
-    while li < n_legs:
+    while li < n_legs and stopped is None:
         leg = mission.legs[li]
         if li not in begun:
             if leg.job != job:

@@ -1,0 +1,518 @@
+# paper-1m's paper-rule layout with every reflector away from the charger moved by up to 0.15 m
+# (a seeded jitter): a layout without look-alikes, for the recovery tests (tests/sim/test_faults.py)
+kind: reflectorcli/layout
+version: 1
+map_name: "paper-1m"
+map: "../../../maps/paper-1m.yaml"
+diameter_m: 0.08
+height_m: 0.2
+calibration_nodes: ["CHG1", "n_1_0", "n_2_0", "n_3_0", "n_4_0", "n_5_0", "n_6_0", "n_7_0", "n_8_0", "n_9_0", "n_10_0", "n_11_0", "n_14_0", "n_15_0", "n_16_0", "n_17_0", "n_18_0", "n_19_0", "n_20_0", "n_21_0", "n_22_0", "n_23_0", "n_24_0", "n_25_0", "n_26_0", "n_27_0", "n_28_0", "n_29_0", "n_30_0", "n_0_3", "n_1_3", "n_2_3", "n_3_3", "n_4_3", "n_5_3", "n_6_3", "n_7_3", "n_8_3", "n_9_3", "n_10_3", "n_11_3", "n_12_3", "n_13_3", "n_14_3", "n_15_3", "n_16_3", "n_17_3", "n_18_3", "n_19_3", "n_20_3", "n_21_3", "n_22_3", "n_23_3", "n_24_3", "n_25_3", "n_26_3", "n_27_3", "n_28_3", "n_29_3", "n_30_3", "n_0_6", "n_1_6", "n_2_6", "n_3_6", "n_4_6", "n_5_6", "n_6_6", "n_7_6", "n_8_6", "n_9_6", "n_10_6", "n_11_6", "n_12_6", "n_13_6", "n_14_6", "n_15_6", "n_16_6", "n_17_6", "n_18_6", "n_19_6", "P1", "n_21_6", "n_22_6", "n_23_6", "n_24_6", "n_25_6", "n_26_6", "n_27_6", "n_28_6", "n_29_6", "n_30_6", "n_0_9", "n_1_9", "n_2_9", "n_3_9", "n_4_9", "n_5_9", "n_6_9", "n_7_9", "n_8_9", "n_9_9", "n_10_9", "n_11_9", "n_12_9", "n_13_9", "n_14_9", "n_15_9", "n_16_9", "n_17_9", "n_18_9", "n_19_9", "n_20_9", "n_21_9", "n_22_9", "n_23_9", "n_24_9", "n_25_9", "n_26_9", "n_27_9", "n_28_9", "n_29_9", "n_30_9", "n_0_12", "n_1_12", "n_2_12", "n_3_12", "n_4_12", "n_5_12", "n_6_12", "n_7_12", "n_8_12", "n_9_12", "n_10_12", "n_11_12", "P2", "n_13_12", "n_14_12", "n_15_12", "n_16_12", "n_17_12", "n_18_12", "n_19_12", "n_20_12", "n_21_12", "n_22_12", "n_23_12", "n_24_12", "n_25_12", "n_26_12", "n_27_12", "n_28_12", "n_29_12", "n_30_12", "n_0_1", "n_0_2", "n_0_4", "n_0_5", "n_0_7", "n_0_8", "n_0_10", "n_0_11", "n_30_1", "n_30_2", "n_30_4", "n_30_5", "n_30_7", "n_30_8", "n_30_10", "n_30_11"]
+start_nodes:
+  - {"node": "CHG1", "roles": ["charger", "return_path"]}
+  - {"node": "n_1_0", "roles": ["return_path"]}
+  - {"node": "n_2_0", "roles": ["return_path"]}
+  - {"node": "n_3_0", "roles": ["return_path"]}
+  - {"node": "n_4_0", "roles": ["return_path"]}
+  - {"node": "n_5_0", "roles": ["return_path"]}
+  - {"node": "n_6_0", "roles": ["return_path"]}
+  - {"node": "n_7_0", "roles": ["return_path"]}
+  - {"node": "n_8_0", "roles": ["return_path"]}
+  - {"node": "n_9_0", "roles": ["return_path"]}
+  - {"node": "n_10_0", "roles": ["return_path"]}
+  - {"node": "n_11_0", "roles": ["return_path"]}
+  - {"node": "n_14_0", "roles": ["return_path"]}
+  - {"node": "n_15_0", "roles": ["return_path"]}
+  - {"node": "n_16_0", "roles": ["return_path"]}
+  - {"node": "n_17_0", "roles": ["return_path"]}
+  - {"node": "n_18_0", "roles": ["return_path"]}
+  - {"node": "n_19_0", "roles": ["return_path"]}
+  - {"node": "n_20_0", "roles": ["return_path"]}
+  - {"node": "n_21_0", "roles": ["return_path"]}
+  - {"node": "n_22_0", "roles": ["return_path"]}
+  - {"node": "n_23_0", "roles": ["return_path"]}
+  - {"node": "n_24_0", "roles": ["return_path"]}
+  - {"node": "n_25_0", "roles": ["return_path"]}
+  - {"node": "n_26_0", "roles": ["return_path"]}
+  - {"node": "n_27_0", "roles": ["return_path"]}
+  - {"node": "n_28_0", "roles": ["return_path"]}
+  - {"node": "n_29_0", "roles": ["return_path"]}
+  - {"node": "n_30_0", "roles": ["return_path"]}
+  - {"node": "n_0_3", "roles": ["return_path"]}
+  - {"node": "n_1_3", "roles": ["return_path"]}
+  - {"node": "n_2_3", "roles": ["return_path"]}
+  - {"node": "n_3_3", "roles": ["return_path"]}
+  - {"node": "n_4_3", "roles": ["return_path"]}
+  - {"node": "n_5_3", "roles": ["return_path"]}
+  - {"node": "n_6_3", "roles": ["return_path"]}
+  - {"node": "n_7_3", "roles": ["return_path"]}
+  - {"node": "n_8_3", "roles": ["return_path"]}
+  - {"node": "n_9_3", "roles": ["return_path"]}
+  - {"node": "n_10_3", "roles": ["return_path"]}
+  - {"node": "n_11_3", "roles": ["return_path"]}
+  - {"node": "n_12_3", "roles": ["return_path"]}
+  - {"node": "n_13_3", "roles": ["return_path"]}
+  - {"node": "n_14_3", "roles": ["return_path"]}
+  - {"node": "n_15_3", "roles": ["return_path"]}
+  - {"node": "n_16_3", "roles": ["return_path"]}
+  - {"node": "n_17_3", "roles": ["return_path"]}
+  - {"node": "n_18_3", "roles": ["return_path"]}
+  - {"node": "n_19_3", "roles": ["return_path"]}
+  - {"node": "n_20_3", "roles": ["return_path"]}
+  - {"node": "n_21_3", "roles": ["return_path"]}
+  - {"node": "n_22_3", "roles": ["return_path"]}
+  - {"node": "n_23_3", "roles": ["return_path"]}
+  - {"node": "n_24_3", "roles": ["return_path"]}
+  - {"node": "n_25_3", "roles": ["return_path"]}
+  - {"node": "n_26_3", "roles": ["return_path"]}
+  - {"node": "n_27_3", "roles": ["return_path"]}
+  - {"node": "n_28_3", "roles": ["return_path"]}
+  - {"node": "n_29_3", "roles": ["return_path"]}
+  - {"node": "n_30_3", "roles": ["return_path"]}
+  - {"node": "n_0_6", "roles": ["return_path"]}
+  - {"node": "n_1_6", "roles": ["return_path"]}
+  - {"node": "n_2_6", "roles": ["return_path"]}
+  - {"node": "n_3_6", "roles": ["return_path"]}
+  - {"node": "n_4_6", "roles": ["return_path"]}
+  - {"node": "n_5_6", "roles": ["return_path"]}
+  - {"node": "n_6_6", "roles": ["return_path"]}
+  - {"node": "n_7_6", "roles": ["return_path"]}
+  - {"node": "n_8_6", "roles": ["return_path"]}
+  - {"node": "n_9_6", "roles": ["return_path"]}
+  - {"node": "n_10_6", "roles": ["return_path"]}
+  - {"node": "n_11_6", "roles": ["return_path"]}
+  - {"node": "n_12_6", "roles": ["return_path"]}
+  - {"node": "n_13_6", "roles": ["return_path"]}
+  - {"node": "n_14_6", "roles": ["return_path"]}
+  - {"node": "n_15_6", "roles": ["return_path"]}
+  - {"node": "n_16_6", "roles": ["return_path"]}
+  - {"node": "n_17_6", "roles": ["return_path"]}
+  - {"node": "n_18_6", "roles": ["return_path"]}
+  - {"node": "n_19_6", "roles": ["return_path"]}
+  - {"node": "P1", "roles": ["previous_target", "return_path"]}
+  - {"node": "n_21_6", "roles": ["return_path"]}
+  - {"node": "n_22_6", "roles": ["return_path"]}
+  - {"node": "n_23_6", "roles": ["return_path"]}
+  - {"node": "n_24_6", "roles": ["return_path"]}
+  - {"node": "n_25_6", "roles": ["return_path"]}
+  - {"node": "n_26_6", "roles": ["return_path"]}
+  - {"node": "n_27_6", "roles": ["return_path"]}
+  - {"node": "n_28_6", "roles": ["return_path"]}
+  - {"node": "n_29_6", "roles": ["return_path"]}
+  - {"node": "n_30_6", "roles": ["return_path"]}
+  - {"node": "n_0_9", "roles": ["return_path"]}
+  - {"node": "n_1_9", "roles": ["return_path"]}
+  - {"node": "n_2_9", "roles": ["return_path"]}
+  - {"node": "n_3_9", "roles": ["return_path"]}
+  - {"node": "n_4_9", "roles": ["return_path"]}
+  - {"node": "n_5_9", "roles": ["return_path"]}
+  - {"node": "n_6_9", "roles": ["return_path"]}
+  - {"node": "n_7_9", "roles": ["return_path"]}
+  - {"node": "n_8_9", "roles": ["return_path"]}
+  - {"node": "n_9_9", "roles": ["return_path"]}
+  - {"node": "n_10_9", "roles": ["return_path"]}
+  - {"node": "n_11_9", "roles": ["return_path"]}
+  - {"node": "n_12_9", "roles": ["return_path"]}
+  - {"node": "n_13_9", "roles": ["return_path"]}
+  - {"node": "n_14_9", "roles": ["return_path"]}
+  - {"node": "n_15_9", "roles": ["return_path"]}
+  - {"node": "n_16_9", "roles": ["return_path"]}
+  - {"node": "n_17_9", "roles": ["return_path"]}
+  - {"node": "n_18_9", "roles": ["return_path"]}
+  - {"node": "n_19_9", "roles": ["return_path"]}
+  - {"node": "n_20_9", "roles": ["return_path"]}
+  - {"node": "n_21_9", "roles": ["return_path"]}
+  - {"node": "n_22_9", "roles": ["return_path"]}
+  - {"node": "n_23_9", "roles": ["return_path"]}
+  - {"node": "n_24_9", "roles": ["return_path"]}
+  - {"node": "n_25_9", "roles": ["return_path"]}
+  - {"node": "n_26_9", "roles": ["return_path"]}
+  - {"node": "n_27_9", "roles": ["return_path"]}
+  - {"node": "n_28_9", "roles": ["return_path"]}
+  - {"node": "n_29_9", "roles": ["return_path"]}
+  - {"node": "n_30_9", "roles": ["return_path"]}
+  - {"node": "n_0_12", "roles": ["return_path"]}
+  - {"node": "n_1_12", "roles": ["return_path"]}
+  - {"node": "n_2_12", "roles": ["return_path"]}
+  - {"node": "n_3_12", "roles": ["return_path"]}
+  - {"node": "n_4_12", "roles": ["return_path"]}
+  - {"node": "n_5_12", "roles": ["return_path"]}
+  - {"node": "n_6_12", "roles": ["return_path"]}
+  - {"node": "n_7_12", "roles": ["return_path"]}
+  - {"node": "n_8_12", "roles": ["return_path"]}
+  - {"node": "n_9_12", "roles": ["return_path"]}
+  - {"node": "n_10_12", "roles": ["return_path"]}
+  - {"node": "n_11_12", "roles": ["return_path"]}
+  - {"node": "P2", "roles": ["previous_target", "return_path"]}
+  - {"node": "n_13_12", "roles": ["return_path"]}
+  - {"node": "n_14_12", "roles": ["return_path"]}
+  - {"node": "n_15_12", "roles": ["return_path"]}
+  - {"node": "n_16_12", "roles": ["return_path"]}
+  - {"node": "n_17_12", "roles": ["return_path"]}
+  - {"node": "n_18_12", "roles": ["return_path"]}
+  - {"node": "n_19_12", "roles": ["return_path"]}
+  - {"node": "n_20_12", "roles": ["return_path"]}
+  - {"node": "n_21_12", "roles": ["return_path"]}
+  - {"node": "n_22_12", "roles": ["return_path"]}
+  - {"node": "n_23_12", "roles": ["return_path"]}
+  - {"node": "n_24_12", "roles": ["return_path"]}
+  - {"node": "n_25_12", "roles": ["return_path"]}
+  - {"node": "n_26_12", "roles": ["return_path"]}
+  - {"node": "n_27_12", "roles": ["return_path"]}
+  - {"node": "n_28_12", "roles": ["return_path"]}
+  - {"node": "n_29_12", "roles": ["return_path"]}
+  - {"node": "n_30_12", "roles": ["return_path"]}
+  - {"node": "n_0_1", "roles": ["return_path"]}
+  - {"node": "n_0_2", "roles": ["return_path"]}
+  - {"node": "n_0_4", "roles": ["return_path"]}
+  - {"node": "n_0_5", "roles": ["return_path"]}
+  - {"node": "n_0_7", "roles": ["return_path"]}
+  - {"node": "n_0_8", "roles": ["return_path"]}
+  - {"node": "n_0_10", "roles": ["return_path"]}
+  - {"node": "n_0_11", "roles": ["return_path"]}
+  - {"node": "n_30_1", "roles": ["return_path"]}
+  - {"node": "n_30_2", "roles": ["return_path"]}
+  - {"node": "n_30_4", "roles": ["return_path"]}
+  - {"node": "n_30_5", "roles": ["return_path"]}
+  - {"node": "n_30_7", "roles": ["return_path"]}
+  - {"node": "n_30_8", "roles": ["return_path"]}
+  - {"node": "n_30_10", "roles": ["return_path"]}
+  - {"node": "n_30_11", "roles": ["return_path"]}
+reflectors:
+  - {"id": "R_-0.5_0.5", "x": -0.5, "y": 0.5, "road": "main", "node": "CHG1", "side": "left"}
+  - {"id": "R_0.5_0.5", "x": 0.5, "y": 0.5, "road": "main", "node": "CHG1", "side": "left"}
+  - {"id": "R_-0.5_-0.5", "x": -0.5, "y": -0.5, "road": "main", "node": "CHG1", "side": "right"}
+  - {"id": "R_0.5_-0.5", "x": 0.5, "y": -0.5, "road": "main", "node": "CHG1", "side": "right"}
+  - {"id": "R_1.5_0.5", "x": 1.622, "y": 0.545, "road": "main", "node": "n_1_0", "side": "left"}
+  - {"id": "R_1.5_-0.5", "x": 1.580, "y": -0.403, "road": "main", "node": "n_1_0", "side": "right"}
+  - {"id": "R_2.5_0.5", "x": 2.428, "y": 0.533, "road": "main", "node": "n_2_0", "side": "left"}
+  - {"id": "R_2.5_-0.5", "x": 2.621, "y": -0.411, "road": "main", "node": "n_2_0", "side": "right"}
+  - {"id": "R_3.5_0.5", "x": 3.522, "y": 0.421, "road": "main", "node": "n_3_0", "side": "left"}
+  - {"id": "R_3.5_-0.5", "x": 3.473, "y": -0.381, "road": "main", "node": "n_3_0", "side": "right"}
+  - {"id": "R_4.5_0.5", "x": 4.381, "y": 0.457, "road": "main", "node": "n_4_0", "side": "left"}
+  - {"id": "R_4.5_-0.5", "x": 4.635, "y": -0.512, "road": "main", "node": "n_4_0", "side": "right"}
+  - {"id": "R_5.5_0.5", "x": 5.413, "y": 0.456, "road": "main", "node": "n_5_0", "side": "left"}
+  - {"id": "R_5.5_-0.5", "x": 5.623, "y": -0.539, "road": "main", "node": "n_5_0", "side": "right"}
+  - {"id": "R_6.5_0.5", "x": 6.478, "y": 0.531, "road": "main", "node": "n_6_0", "side": "left"}
+  - {"id": "R_6.5_-0.5", "x": 6.592, "y": -0.502, "road": "main", "node": "n_6_0", "side": "right"}
+  - {"id": "R_7.5_0.5", "x": 7.374, "y": 0.518, "road": "main", "node": "n_7_0", "side": "left"}
+  - {"id": "R_7.5_-0.5", "x": 7.361, "y": -0.597, "road": "main", "node": "n_7_0", "side": "right"}
+  - {"id": "R_8.5_0.5", "x": 8.407, "y": 0.546, "road": "main", "node": "n_8_0", "side": "left"}
+  - {"id": "R_8.5_-0.5", "x": 8.435, "y": -0.454, "road": "main", "node": "n_8_0", "side": "right"}
+  - {"id": "R_9.5_0.5", "x": 9.399, "y": 0.408, "road": "main", "node": "n_9_0", "side": "left"}
+  - {"id": "R_9.5_-0.5", "x": 9.357, "y": -0.451, "road": "main", "node": "n_9_0", "side": "right"}
+  - {"id": "R_10.5_0.5", "x": 10.608, "y": 0.433, "road": "main", "node": "n_10_0", "side": "left"}
+  - {"id": "R_10.5_-0.5", "x": 10.421, "y": -0.617, "road": "main", "node": "n_10_0", "side": "right"}
+  - {"id": "R_11.5_0.5", "x": 11.543, "y": 0.452, "road": "main", "node": "n_11_0", "side": "left"}
+  - {"id": "R_11.5_-0.5", "x": 11.391, "y": -0.465, "road": "main", "node": "n_11_0", "side": "right"}
+  - {"id": "R_12.5_-0.5", "x": 12.530, "y": -0.513, "road": "main", "node": "n_12_0", "side": "right"}
+  - {"id": "R_13.5_0.5", "x": 13.396, "y": 0.533, "road": "main", "node": "n_13_0", "side": "left"}
+  - {"id": "R_13.5_-0.5", "x": 13.517, "y": -0.516, "road": "main", "node": "n_13_0", "side": "right"}
+  - {"id": "R_14.5_0.5", "x": 14.399, "y": 0.603, "road": "main", "node": "n_14_0", "side": "left"}
+  - {"id": "R_14.5_-0.5", "x": 14.609, "y": -0.454, "road": "main", "node": "n_14_0", "side": "right"}
+  - {"id": "R_15.5_0.5", "x": 15.649, "y": 0.519, "road": "main", "node": "n_15_0", "side": "left"}
+  - {"id": "R_15.5_-0.5", "x": 15.453, "y": -0.592, "road": "main", "node": "n_15_0", "side": "right"}
+  - {"id": "R_16.5_0.5", "x": 16.532, "y": 0.505, "road": "main", "node": "n_16_0", "side": "left"}
+  - {"id": "R_16.5_-0.5", "x": 16.481, "y": -0.382, "road": "main", "node": "n_16_0", "side": "right"}
+  - {"id": "R_17.5_0.5", "x": 17.602, "y": 0.408, "road": "main", "node": "n_17_0", "side": "left"}
+  - {"id": "R_17.5_-0.5", "x": 17.615, "y": -0.620, "road": "main", "node": "n_17_0", "side": "right"}
+  - {"id": "R_18.5_0.5", "x": 18.545, "y": 0.456, "road": "main", "node": "n_18_0", "side": "left"}
+  - {"id": "R_18.5_-0.5", "x": 18.569, "y": -0.391, "road": "main", "node": "n_18_0", "side": "right"}
+  - {"id": "R_19.5_0.5", "x": 19.509, "y": 0.563, "road": "main", "node": "n_19_0", "side": "left"}
+  - {"id": "R_19.5_-0.5", "x": 19.366, "y": -0.460, "road": "main", "node": "n_19_0", "side": "right"}
+  - {"id": "R_20.5_0.5", "x": 20.385, "y": 0.489, "road": "main", "node": "n_20_0", "side": "left"}
+  - {"id": "R_20.5_-0.5", "x": 20.450, "y": -0.602, "road": "main", "node": "n_20_0", "side": "right"}
+  - {"id": "R_21.5_0.5", "x": 21.574, "y": 0.402, "road": "main", "node": "n_21_0", "side": "left"}
+  - {"id": "R_21.5_-0.5", "x": 21.427, "y": -0.599, "road": "main", "node": "n_21_0", "side": "right"}
+  - {"id": "R_22.5_0.5", "x": 22.549, "y": 0.452, "road": "main", "node": "n_22_0", "side": "left"}
+  - {"id": "R_22.5_-0.5", "x": 22.363, "y": -0.613, "road": "main", "node": "n_22_0", "side": "right"}
+  - {"id": "R_23.5_0.5", "x": 23.416, "y": 0.502, "road": "main", "node": "n_23_0", "side": "left"}
+  - {"id": "R_23.5_-0.5", "x": 23.354, "y": -0.614, "road": "main", "node": "n_23_0", "side": "right"}
+  - {"id": "R_24.5_0.5", "x": 24.550, "y": 0.507, "road": "main", "node": "n_24_0", "side": "left"}
+  - {"id": "R_24.5_-0.5", "x": 24.391, "y": -0.545, "road": "main", "node": "n_24_0", "side": "right"}
+  - {"id": "R_25.5_0.5", "x": 25.388, "y": 0.446, "road": "main", "node": "n_25_0", "side": "left"}
+  - {"id": "R_25.5_-0.5", "x": 25.466, "y": -0.568, "road": "main", "node": "n_25_0", "side": "right"}
+  - {"id": "R_26.5_0.5", "x": 26.409, "y": 0.434, "road": "main", "node": "n_26_0", "side": "left"}
+  - {"id": "R_26.5_-0.5", "x": 26.440, "y": -0.487, "road": "main", "node": "n_26_0", "side": "right"}
+  - {"id": "R_27.5_0.5", "x": 27.616, "y": 0.536, "road": "main", "node": "n_27_0", "side": "left"}
+  - {"id": "R_27.5_-0.5", "x": 27.485, "y": -0.619, "road": "main", "node": "n_27_0", "side": "right"}
+  - {"id": "R_28.5_0.5", "x": 28.407, "y": 0.532, "road": "main", "node": "n_28_0", "side": "left"}
+  - {"id": "R_28.5_-0.5", "x": 28.472, "y": -0.417, "road": "main", "node": "n_28_0", "side": "right"}
+  - {"id": "R_29.5_0.5", "x": 29.623, "y": 0.451, "road": "main", "node": "n_29_0", "side": "left"}
+  - {"id": "R_29.5_-0.5", "x": 29.459, "y": -0.548, "road": "main", "node": "n_29_0", "side": "right"}
+  - {"id": "R_30.5_0.5", "x": 30.553, "y": 0.404, "road": "main", "node": "n_30_0", "side": "left"}
+  - {"id": "R_30.5_-0.5", "x": 30.433, "y": -0.409, "road": "main", "node": "n_30_0", "side": "right"}
+  - {"id": "R_-0.5_3.5", "x": -0.538, "y": 3.613, "road": "aisle", "node": "n_0_3", "side": "left"}
+  - {"id": "R_0.5_3.5", "x": 0.469, "y": 3.581, "road": "aisle", "node": "n_0_3", "side": "left"}
+  - {"id": "R_-0.5_2.5", "x": -0.511, "y": 2.404, "road": "aisle", "node": "n_0_3", "side": "right"}
+  - {"id": "R_0.5_2.5", "x": 0.523, "y": 2.431, "road": "aisle", "node": "n_0_3", "side": "right"}
+  - {"id": "R_1.5_3.5", "x": 1.625, "y": 3.548, "road": "aisle", "node": "n_1_3", "side": "left"}
+  - {"id": "R_1.5_2.5", "x": 1.509, "y": 2.601, "road": "aisle", "node": "n_1_3", "side": "right"}
+  - {"id": "R_2.5_3.5", "x": 2.514, "y": 3.612, "road": "aisle", "node": "n_2_3", "side": "left"}
+  - {"id": "R_2.5_2.5", "x": 2.564, "y": 2.423, "road": "aisle", "node": "n_2_3", "side": "right"}
+  - {"id": "R_3.5_3.5", "x": 3.438, "y": 3.583, "road": "aisle", "node": "n_3_3", "side": "left"}
+  - {"id": "R_3.5_2.5", "x": 3.380, "y": 2.616, "road": "aisle", "node": "n_3_3", "side": "right"}
+  - {"id": "R_4.5_3.5", "x": 4.362, "y": 3.560, "road": "aisle", "node": "n_4_3", "side": "left"}
+  - {"id": "R_4.5_2.5", "x": 4.535, "y": 2.477, "road": "aisle", "node": "n_4_3", "side": "right"}
+  - {"id": "R_5.5_3.5", "x": 5.530, "y": 3.520, "road": "aisle", "node": "n_5_3", "side": "left"}
+  - {"id": "R_5.5_2.5", "x": 5.458, "y": 2.448, "road": "aisle", "node": "n_5_3", "side": "right"}
+  - {"id": "R_6.5_3.5", "x": 6.365, "y": 3.537, "road": "aisle", "node": "n_6_3", "side": "left"}
+  - {"id": "R_6.5_2.5", "x": 6.614, "y": 2.470, "road": "aisle", "node": "n_6_3", "side": "right"}
+  - {"id": "R_7.5_3.5", "x": 7.607, "y": 3.475, "road": "aisle", "node": "n_7_3", "side": "left"}
+  - {"id": "R_7.5_2.5", "x": 7.426, "y": 2.572, "road": "aisle", "node": "n_7_3", "side": "right"}
+  - {"id": "R_8.5_3.5", "x": 8.628, "y": 3.402, "road": "aisle", "node": "n_8_3", "side": "left"}
+  - {"id": "R_8.5_2.5", "x": 8.611, "y": 2.457, "road": "aisle", "node": "n_8_3", "side": "right"}
+  - {"id": "R_9.5_3.5", "x": 9.582, "y": 3.450, "road": "aisle", "node": "n_9_3", "side": "left"}
+  - {"id": "R_9.5_2.5", "x": 9.647, "y": 2.461, "road": "aisle", "node": "n_9_3", "side": "right"}
+  - {"id": "R_10.5_3.5", "x": 10.412, "y": 3.393, "road": "aisle", "node": "n_10_3", "side": "left"}
+  - {"id": "R_10.5_2.5", "x": 10.390, "y": 2.402, "road": "aisle", "node": "n_10_3", "side": "right"}
+  - {"id": "R_11.5_3.5", "x": 11.596, "y": 3.385, "road": "aisle", "node": "n_11_3", "side": "left"}
+  - {"id": "R_11.5_2.5", "x": 11.385, "y": 2.437, "road": "aisle", "node": "n_11_3", "side": "right"}
+  - {"id": "R_12.5_3.5", "x": 12.393, "y": 3.566, "road": "aisle", "node": "n_12_3", "side": "left"}
+  - {"id": "R_12.5_2.5", "x": 12.352, "y": 2.544, "road": "aisle", "node": "n_12_3", "side": "right"}
+  - {"id": "R_13.5_3.5", "x": 13.455, "y": 3.415, "road": "aisle", "node": "n_13_3", "side": "left"}
+  - {"id": "R_13.5_2.5", "x": 13.419, "y": 2.506, "road": "aisle", "node": "n_13_3", "side": "right"}
+  - {"id": "R_14.5_3.5", "x": 14.424, "y": 3.474, "road": "aisle", "node": "n_14_3", "side": "left"}
+  - {"id": "R_14.5_2.5", "x": 14.466, "y": 2.509, "road": "aisle", "node": "n_14_3", "side": "right"}
+  - {"id": "R_15.5_3.5", "x": 15.561, "y": 3.450, "road": "aisle", "node": "n_15_3", "side": "left"}
+  - {"id": "R_15.5_2.5", "x": 15.533, "y": 2.552, "road": "aisle", "node": "n_15_3", "side": "right"}
+  - {"id": "R_16.5_3.5", "x": 16.439, "y": 3.563, "road": "aisle", "node": "n_16_3", "side": "left"}
+  - {"id": "R_16.5_2.5", "x": 16.375, "y": 2.498, "road": "aisle", "node": "n_16_3", "side": "right"}
+  - {"id": "R_17.5_3.5", "x": 17.456, "y": 3.410, "road": "aisle", "node": "n_17_3", "side": "left"}
+  - {"id": "R_17.5_2.5", "x": 17.548, "y": 2.584, "road": "aisle", "node": "n_17_3", "side": "right"}
+  - {"id": "R_18.5_3.5", "x": 18.495, "y": 3.465, "road": "aisle", "node": "n_18_3", "side": "left"}
+  - {"id": "R_18.5_2.5", "x": 18.621, "y": 2.618, "road": "aisle", "node": "n_18_3", "side": "right"}
+  - {"id": "R_19.5_3.5", "x": 19.539, "y": 3.515, "road": "aisle", "node": "n_19_3", "side": "left"}
+  - {"id": "R_19.5_2.5", "x": 19.542, "y": 2.549, "road": "aisle", "node": "n_19_3", "side": "right"}
+  - {"id": "R_20.5_3.5", "x": 20.555, "y": 3.509, "road": "aisle", "node": "n_20_3", "side": "left"}
+  - {"id": "R_20.5_2.5", "x": 20.576, "y": 2.559, "road": "aisle", "node": "n_20_3", "side": "right"}
+  - {"id": "R_21.5_3.5", "x": 21.544, "y": 3.507, "road": "aisle", "node": "n_21_3", "side": "left"}
+  - {"id": "R_21.5_2.5", "x": 21.461, "y": 2.431, "road": "aisle", "node": "n_21_3", "side": "right"}
+  - {"id": "R_22.5_3.5", "x": 22.502, "y": 3.454, "road": "aisle", "node": "n_22_3", "side": "left"}
+  - {"id": "R_22.5_2.5", "x": 22.491, "y": 2.423, "road": "aisle", "node": "n_22_3", "side": "right"}
+  - {"id": "R_23.5_3.5", "x": 23.622, "y": 3.411, "road": "aisle", "node": "n_23_3", "side": "left"}
+  - {"id": "R_23.5_2.5", "x": 23.614, "y": 2.516, "road": "aisle", "node": "n_23_3", "side": "right"}
+  - {"id": "R_24.5_3.5", "x": 24.623, "y": 3.592, "road": "aisle", "node": "n_24_3", "side": "left"}
+  - {"id": "R_24.5_2.5", "x": 24.401, "y": 2.446, "road": "aisle", "node": "n_24_3", "side": "right"}
+  - {"id": "R_25.5_3.5", "x": 25.649, "y": 3.539, "road": "aisle", "node": "n_25_3", "side": "left"}
+  - {"id": "R_25.5_2.5", "x": 25.376, "y": 2.443, "road": "aisle", "node": "n_25_3", "side": "right"}
+  - {"id": "R_26.5_3.5", "x": 26.379, "y": 3.453, "road": "aisle", "node": "n_26_3", "side": "left"}
+  - {"id": "R_26.5_2.5", "x": 26.373, "y": 2.389, "road": "aisle", "node": "n_26_3", "side": "right"}
+  - {"id": "R_27.5_3.5", "x": 27.363, "y": 3.493, "road": "aisle", "node": "n_27_3", "side": "left"}
+  - {"id": "R_27.5_2.5", "x": 27.564, "y": 2.502, "road": "aisle", "node": "n_27_3", "side": "right"}
+  - {"id": "R_28.5_3.5", "x": 28.551, "y": 3.537, "road": "aisle", "node": "n_28_3", "side": "left"}
+  - {"id": "R_28.5_2.5", "x": 28.390, "y": 2.549, "road": "aisle", "node": "n_28_3", "side": "right"}
+  - {"id": "R_29.5_3.5", "x": 29.501, "y": 3.481, "road": "aisle", "node": "n_29_3", "side": "left"}
+  - {"id": "R_29.5_2.5", "x": 29.638, "y": 2.489, "road": "aisle", "node": "n_29_3", "side": "right"}
+  - {"id": "R_30.5_3.5", "x": 30.556, "y": 3.567, "road": "aisle", "node": "n_30_3", "side": "left"}
+  - {"id": "R_30.5_2.5", "x": 30.495, "y": 2.417, "road": "aisle", "node": "n_30_3", "side": "right"}
+  - {"id": "R_-0.5_6.5", "x": -0.593, "y": 6.450, "road": "aisle.1", "node": "n_0_6", "side": "left"}
+  - {"id": "R_0.5_6.5", "x": 0.407, "y": 6.476, "road": "aisle.1", "node": "n_0_6", "side": "left"}
+  - {"id": "R_-0.5_5.5", "x": -0.630, "y": 5.565, "road": "aisle.1", "node": "n_0_6", "side": "right"}
+  - {"id": "R_0.5_5.5", "x": 0.581, "y": 5.533, "road": "aisle.1", "node": "n_0_6", "side": "right"}
+  - {"id": "R_1.5_6.5", "x": 1.384, "y": 6.432, "road": "aisle.1", "node": "n_1_6", "side": "left"}
+  - {"id": "R_1.5_5.5", "x": 1.620, "y": 5.590, "road": "aisle.1", "node": "n_1_6", "side": "right"}
+  - {"id": "R_2.5_6.5", "x": 2.568, "y": 6.589, "road": "aisle.1", "node": "n_2_6", "side": "left"}
+  - {"id": "R_2.5_5.5", "x": 2.412, "y": 5.449, "road": "aisle.1", "node": "n_2_6", "side": "right"}
+  - {"id": "R_3.5_6.5", "x": 3.481, "y": 6.494, "road": "aisle.1", "node": "n_3_6", "side": "left"}
+  - {"id": "R_3.5_5.5", "x": 3.459, "y": 5.439, "road": "aisle.1", "node": "n_3_6", "side": "right"}
+  - {"id": "R_4.5_6.5", "x": 4.594, "y": 6.424, "road": "aisle.1", "node": "n_4_6", "side": "left"}
+  - {"id": "R_4.5_5.5", "x": 4.522, "y": 5.575, "road": "aisle.1", "node": "n_4_6", "side": "right"}
+  - {"id": "R_5.5_6.5", "x": 5.395, "y": 6.460, "road": "aisle.1", "node": "n_5_6", "side": "left"}
+  - {"id": "R_5.5_5.5", "x": 5.463, "y": 5.448, "road": "aisle.1", "node": "n_5_6", "side": "right"}
+  - {"id": "R_6.5_6.5", "x": 6.625, "y": 6.591, "road": "aisle.1", "node": "n_6_6", "side": "left"}
+  - {"id": "R_6.5_5.5", "x": 6.389, "y": 5.396, "road": "aisle.1", "node": "n_6_6", "side": "right"}
+  - {"id": "R_7.5_6.5", "x": 7.528, "y": 6.501, "road": "aisle.1", "node": "n_7_6", "side": "left"}
+  - {"id": "R_7.5_5.5", "x": 7.361, "y": 5.588, "road": "aisle.1", "node": "n_7_6", "side": "right"}
+  - {"id": "R_8.5_6.5", "x": 8.613, "y": 6.515, "road": "aisle.1", "node": "n_8_6", "side": "left"}
+  - {"id": "R_8.5_5.5", "x": 8.377, "y": 5.426, "road": "aisle.1", "node": "n_8_6", "side": "right"}
+  - {"id": "R_9.5_6.5", "x": 9.601, "y": 6.544, "road": "aisle.1", "node": "n_9_6", "side": "left"}
+  - {"id": "R_9.5_5.5", "x": 9.483, "y": 5.604, "road": "aisle.1", "node": "n_9_6", "side": "right"}
+  - {"id": "R_10.5_6.5", "x": 10.363, "y": 6.544, "road": "aisle.1", "node": "n_10_6", "side": "left"}
+  - {"id": "R_10.5_5.5", "x": 10.599, "y": 5.578, "road": "aisle.1", "node": "n_10_6", "side": "right"}
+  - {"id": "R_11.5_6.5", "x": 11.379, "y": 6.549, "road": "aisle.1", "node": "n_11_6", "side": "left"}
+  - {"id": "R_11.5_5.5", "x": 11.519, "y": 5.531, "road": "aisle.1", "node": "n_11_6", "side": "right"}
+  - {"id": "R_12.5_6.5", "x": 12.397, "y": 6.611, "road": "aisle.1", "node": "n_12_6", "side": "left"}
+  - {"id": "R_12.5_5.5", "x": 12.640, "y": 5.408, "road": "aisle.1", "node": "n_12_6", "side": "right"}
+  - {"id": "R_13.5_6.5", "x": 13.515, "y": 6.509, "road": "aisle.1", "node": "n_13_6", "side": "left"}
+  - {"id": "R_13.5_5.5", "x": 13.484, "y": 5.461, "road": "aisle.1", "node": "n_13_6", "side": "right"}
+  - {"id": "R_14.5_6.5", "x": 14.421, "y": 6.555, "road": "aisle.1", "node": "n_14_6", "side": "left"}
+  - {"id": "R_14.5_5.5", "x": 14.503, "y": 5.488, "road": "aisle.1", "node": "n_14_6", "side": "right"}
+  - {"id": "R_15.5_6.5", "x": 15.502, "y": 6.449, "road": "aisle.1", "node": "n_15_6", "side": "left"}
+  - {"id": "R_15.5_5.5", "x": 15.620, "y": 5.564, "road": "aisle.1", "node": "n_15_6", "side": "right"}
+  - {"id": "R_16.5_6.5", "x": 16.429, "y": 6.454, "road": "aisle.1", "node": "n_16_6", "side": "left"}
+  - {"id": "R_16.5_5.5", "x": 16.510, "y": 5.532, "road": "aisle.1", "node": "n_16_6", "side": "right"}
+  - {"id": "R_17.5_6.5", "x": 17.620, "y": 6.603, "road": "aisle.1", "node": "n_17_6", "side": "left"}
+  - {"id": "R_17.5_5.5", "x": 17.369, "y": 5.588, "road": "aisle.1", "node": "n_17_6", "side": "right"}
+  - {"id": "R_18.5_6.5", "x": 18.354, "y": 6.519, "road": "aisle.1", "node": "n_18_6", "side": "left"}
+  - {"id": "R_18.5_5.5", "x": 18.581, "y": 5.423, "road": "aisle.1", "node": "n_18_6", "side": "right"}
+  - {"id": "R_19.5_6.5", "x": 19.419, "y": 6.397, "road": "aisle.1", "node": "n_19_6", "side": "left"}
+  - {"id": "R_19.5_5.5", "x": 19.482, "y": 5.580, "road": "aisle.1", "node": "n_19_6", "side": "right"}
+  - {"id": "R_20.5_6.5", "x": 20.350, "y": 6.561, "road": "aisle.1", "node": "P1", "side": "left"}
+  - {"id": "R_20.5_5.5", "x": 20.467, "y": 5.605, "road": "aisle.1", "node": "P1", "side": "right"}
+  - {"id": "R_21.5_6.5", "x": 21.518, "y": 6.491, "road": "aisle.1", "node": "n_21_6", "side": "left"}
+  - {"id": "R_21.5_5.5", "x": 21.436, "y": 5.584, "road": "aisle.1", "node": "n_21_6", "side": "right"}
+  - {"id": "R_22.5_6.5", "x": 22.489, "y": 6.547, "road": "aisle.1", "node": "n_22_6", "side": "left"}
+  - {"id": "R_22.5_5.5", "x": 22.548, "y": 5.577, "road": "aisle.1", "node": "n_22_6", "side": "right"}
+  - {"id": "R_23.5_6.5", "x": 23.439, "y": 6.405, "road": "aisle.1", "node": "n_23_6", "side": "left"}
+  - {"id": "R_23.5_5.5", "x": 23.407, "y": 5.529, "road": "aisle.1", "node": "n_23_6", "side": "right"}
+  - {"id": "R_24.5_6.5", "x": 24.386, "y": 6.388, "road": "aisle.1", "node": "n_24_6", "side": "left"}
+  - {"id": "R_24.5_5.5", "x": 24.456, "y": 5.539, "road": "aisle.1", "node": "n_24_6", "side": "right"}
+  - {"id": "R_25.5_6.5", "x": 25.404, "y": 6.450, "road": "aisle.1", "node": "n_25_6", "side": "left"}
+  - {"id": "R_25.5_5.5", "x": 25.387, "y": 5.615, "road": "aisle.1", "node": "n_25_6", "side": "right"}
+  - {"id": "R_26.5_6.5", "x": 26.623, "y": 6.617, "road": "aisle.1", "node": "n_26_6", "side": "left"}
+  - {"id": "R_26.5_5.5", "x": 26.541, "y": 5.471, "road": "aisle.1", "node": "n_26_6", "side": "right"}
+  - {"id": "R_27.5_6.5", "x": 27.433, "y": 6.462, "road": "aisle.1", "node": "n_27_6", "side": "left"}
+  - {"id": "R_27.5_5.5", "x": 27.584, "y": 5.510, "road": "aisle.1", "node": "n_27_6", "side": "right"}
+  - {"id": "R_28.5_6.5", "x": 28.389, "y": 6.592, "road": "aisle.1", "node": "n_28_6", "side": "left"}
+  - {"id": "R_28.5_5.5", "x": 28.607, "y": 5.383, "road": "aisle.1", "node": "n_28_6", "side": "right"}
+  - {"id": "R_29.5_6.5", "x": 29.378, "y": 6.501, "road": "aisle.1", "node": "n_29_6", "side": "left"}
+  - {"id": "R_29.5_5.5", "x": 29.493, "y": 5.578, "road": "aisle.1", "node": "n_29_6", "side": "right"}
+  - {"id": "R_30.5_6.5", "x": 30.413, "y": 6.616, "road": "aisle.1", "node": "n_30_6", "side": "left"}
+  - {"id": "R_30.5_5.5", "x": 30.455, "y": 5.415, "road": "aisle.1", "node": "n_30_6", "side": "right"}
+  - {"id": "R_-0.5_9.5", "x": -0.356, "y": 9.563, "road": "aisle.2", "node": "n_0_9", "side": "left"}
+  - {"id": "R_0.5_9.5", "x": 0.588, "y": 9.421, "road": "aisle.2", "node": "n_0_9", "side": "left"}
+  - {"id": "R_-0.5_8.5", "x": -0.361, "y": 8.453, "road": "aisle.2", "node": "n_0_9", "side": "right"}
+  - {"id": "R_0.5_8.5", "x": 0.490, "y": 8.589, "road": "aisle.2", "node": "n_0_9", "side": "right"}
+  - {"id": "R_1.5_9.5", "x": 1.386, "y": 9.387, "road": "aisle.2", "node": "n_1_9", "side": "left"}
+  - {"id": "R_1.5_8.5", "x": 1.535, "y": 8.502, "road": "aisle.2", "node": "n_1_9", "side": "right"}
+  - {"id": "R_2.5_9.5", "x": 2.634, "y": 9.613, "road": "aisle.2", "node": "n_2_9", "side": "left"}
+  - {"id": "R_2.5_8.5", "x": 2.459, "y": 8.560, "road": "aisle.2", "node": "n_2_9", "side": "right"}
+  - {"id": "R_3.5_9.5", "x": 3.357, "y": 9.552, "road": "aisle.2", "node": "n_3_9", "side": "left"}
+  - {"id": "R_3.5_8.5", "x": 3.484, "y": 8.456, "road": "aisle.2", "node": "n_3_9", "side": "right"}
+  - {"id": "R_4.5_9.5", "x": 4.436, "y": 9.493, "road": "aisle.2", "node": "n_4_9", "side": "left"}
+  - {"id": "R_4.5_8.5", "x": 4.486, "y": 8.455, "road": "aisle.2", "node": "n_4_9", "side": "right"}
+  - {"id": "R_5.5_9.5", "x": 5.358, "y": 9.388, "road": "aisle.2", "node": "n_5_9", "side": "left"}
+  - {"id": "R_5.5_8.5", "x": 5.356, "y": 8.584, "road": "aisle.2", "node": "n_5_9", "side": "right"}
+  - {"id": "R_6.5_9.5", "x": 6.476, "y": 9.490, "road": "aisle.2", "node": "n_6_9", "side": "left"}
+  - {"id": "R_6.5_8.5", "x": 6.625, "y": 8.400, "road": "aisle.2", "node": "n_6_9", "side": "right"}
+  - {"id": "R_7.5_9.5", "x": 7.595, "y": 9.594, "road": "aisle.2", "node": "n_7_9", "side": "left"}
+  - {"id": "R_7.5_8.5", "x": 7.479, "y": 8.549, "road": "aisle.2", "node": "n_7_9", "side": "right"}
+  - {"id": "R_8.5_9.5", "x": 8.357, "y": 9.475, "road": "aisle.2", "node": "n_8_9", "side": "left"}
+  - {"id": "R_8.5_8.5", "x": 8.355, "y": 8.557, "road": "aisle.2", "node": "n_8_9", "side": "right"}
+  - {"id": "R_9.5_9.5", "x": 9.641, "y": 9.603, "road": "aisle.2", "node": "n_9_9", "side": "left"}
+  - {"id": "R_9.5_8.5", "x": 9.508, "y": 8.576, "road": "aisle.2", "node": "n_9_9", "side": "right"}
+  - {"id": "R_10.5_9.5", "x": 10.553, "y": 9.381, "road": "aisle.2", "node": "n_10_9", "side": "left"}
+  - {"id": "R_10.5_8.5", "x": 10.444, "y": 8.404, "road": "aisle.2", "node": "n_10_9", "side": "right"}
+  - {"id": "R_11.5_9.5", "x": 11.479, "y": 9.460, "road": "aisle.2", "node": "n_11_9", "side": "left"}
+  - {"id": "R_11.5_8.5", "x": 11.358, "y": 8.383, "road": "aisle.2", "node": "n_11_9", "side": "right"}
+  - {"id": "R_12.5_9.5", "x": 12.385, "y": 9.515, "road": "aisle.2", "node": "n_12_9", "side": "left"}
+  - {"id": "R_12.5_8.5", "x": 12.601, "y": 8.533, "road": "aisle.2", "node": "n_12_9", "side": "right"}
+  - {"id": "R_13.5_9.5", "x": 13.613, "y": 9.435, "road": "aisle.2", "node": "n_13_9", "side": "left"}
+  - {"id": "R_13.5_8.5", "x": 13.425, "y": 8.469, "road": "aisle.2", "node": "n_13_9", "side": "right"}
+  - {"id": "R_14.5_9.5", "x": 14.371, "y": 9.505, "road": "aisle.2", "node": "n_14_9", "side": "left"}
+  - {"id": "R_14.5_8.5", "x": 14.385, "y": 8.396, "road": "aisle.2", "node": "n_14_9", "side": "right"}
+  - {"id": "R_15.5_9.5", "x": 15.602, "y": 9.440, "road": "aisle.2", "node": "n_15_9", "side": "left"}
+  - {"id": "R_15.5_8.5", "x": 15.485, "y": 8.491, "road": "aisle.2", "node": "n_15_9", "side": "right"}
+  - {"id": "R_16.5_9.5", "x": 16.363, "y": 9.390, "road": "aisle.2", "node": "n_16_9", "side": "left"}
+  - {"id": "R_16.5_8.5", "x": 16.610, "y": 8.599, "road": "aisle.2", "node": "n_16_9", "side": "right"}
+  - {"id": "R_17.5_9.5", "x": 17.577, "y": 9.491, "road": "aisle.2", "node": "n_17_9", "side": "left"}
+  - {"id": "R_17.5_8.5", "x": 17.405, "y": 8.418, "road": "aisle.2", "node": "n_17_9", "side": "right"}
+  - {"id": "R_18.5_9.5", "x": 18.507, "y": 9.432, "road": "aisle.2", "node": "n_18_9", "side": "left"}
+  - {"id": "R_18.5_8.5", "x": 18.536, "y": 8.618, "road": "aisle.2", "node": "n_18_9", "side": "right"}
+  - {"id": "R_19.5_9.5", "x": 19.632, "y": 9.439, "road": "aisle.2", "node": "n_19_9", "side": "left"}
+  - {"id": "R_19.5_8.5", "x": 19.422, "y": 8.390, "road": "aisle.2", "node": "n_19_9", "side": "right"}
+  - {"id": "R_20.5_9.5", "x": 20.627, "y": 9.612, "road": "aisle.2", "node": "n_20_9", "side": "left"}
+  - {"id": "R_20.5_8.5", "x": 20.599, "y": 8.554, "road": "aisle.2", "node": "n_20_9", "side": "right"}
+  - {"id": "R_21.5_9.5", "x": 21.529, "y": 9.601, "road": "aisle.2", "node": "n_21_9", "side": "left"}
+  - {"id": "R_21.5_8.5", "x": 21.444, "y": 8.498, "road": "aisle.2", "node": "n_21_9", "side": "right"}
+  - {"id": "R_22.5_9.5", "x": 22.626, "y": 9.526, "road": "aisle.2", "node": "n_22_9", "side": "left"}
+  - {"id": "R_22.5_8.5", "x": 22.458, "y": 8.427, "road": "aisle.2", "node": "n_22_9", "side": "right"}
+  - {"id": "R_23.5_9.5", "x": 23.435, "y": 9.587, "road": "aisle.2", "node": "n_23_9", "side": "left"}
+  - {"id": "R_23.5_8.5", "x": 23.529, "y": 8.551, "road": "aisle.2", "node": "n_23_9", "side": "right"}
+  - {"id": "R_24.5_9.5", "x": 24.603, "y": 9.556, "road": "aisle.2", "node": "n_24_9", "side": "left"}
+  - {"id": "R_24.5_8.5", "x": 24.509, "y": 8.394, "road": "aisle.2", "node": "n_24_9", "side": "right"}
+  - {"id": "R_25.5_9.5", "x": 25.586, "y": 9.436, "road": "aisle.2", "node": "n_25_9", "side": "left"}
+  - {"id": "R_25.5_8.5", "x": 25.404, "y": 8.388, "road": "aisle.2", "node": "n_25_9", "side": "right"}
+  - {"id": "R_26.5_9.5", "x": 26.501, "y": 9.531, "road": "aisle.2", "node": "n_26_9", "side": "left"}
+  - {"id": "R_26.5_8.5", "x": 26.382, "y": 8.406, "road": "aisle.2", "node": "n_26_9", "side": "right"}
+  - {"id": "R_27.5_9.5", "x": 27.487, "y": 9.504, "road": "aisle.2", "node": "n_27_9", "side": "left"}
+  - {"id": "R_27.5_8.5", "x": 27.418, "y": 8.597, "road": "aisle.2", "node": "n_27_9", "side": "right"}
+  - {"id": "R_28.5_9.5", "x": 28.481, "y": 9.440, "road": "aisle.2", "node": "n_28_9", "side": "left"}
+  - {"id": "R_28.5_8.5", "x": 28.590, "y": 8.567, "road": "aisle.2", "node": "n_28_9", "side": "right"}
+  - {"id": "R_29.5_9.5", "x": 29.443, "y": 9.464, "road": "aisle.2", "node": "n_29_9", "side": "left"}
+  - {"id": "R_29.5_8.5", "x": 29.478, "y": 8.396, "road": "aisle.2", "node": "n_29_9", "side": "right"}
+  - {"id": "R_30.5_9.5", "x": 30.620, "y": 9.429, "road": "aisle.2", "node": "n_30_9", "side": "left"}
+  - {"id": "R_30.5_8.5", "x": 30.415, "y": 8.553, "road": "aisle.2", "node": "n_30_9", "side": "right"}
+  - {"id": "R_-0.5_12.5", "x": -0.510, "y": 12.537, "road": "aisle.3", "node": "n_0_12", "side": "left"}
+  - {"id": "R_0.5_12.5", "x": 0.395, "y": 12.538, "road": "aisle.3", "node": "n_0_12", "side": "left"}
+  - {"id": "R_-0.5_11.5", "x": -0.362, "y": 11.613, "road": "aisle.3", "node": "n_0_12", "side": "right"}
+  - {"id": "R_0.5_11.5", "x": 0.358, "y": 11.415, "road": "aisle.3", "node": "n_0_12", "side": "right"}
+  - {"id": "R_1.5_12.5", "x": 1.415, "y": 12.520, "road": "aisle.3", "node": "n_1_12", "side": "left"}
+  - {"id": "R_1.5_11.5", "x": 1.503, "y": 11.496, "road": "aisle.3", "node": "n_1_12", "side": "right"}
+  - {"id": "R_2.5_12.5", "x": 2.427, "y": 12.406, "road": "aisle.3", "node": "n_2_12", "side": "left"}
+  - {"id": "R_2.5_11.5", "x": 2.489, "y": 11.434, "road": "aisle.3", "node": "n_2_12", "side": "right"}
+  - {"id": "R_3.5_12.5", "x": 3.549, "y": 12.615, "road": "aisle.3", "node": "n_3_12", "side": "left"}
+  - {"id": "R_3.5_11.5", "x": 3.390, "y": 11.595, "road": "aisle.3", "node": "n_3_12", "side": "right"}
+  - {"id": "R_4.5_12.5", "x": 4.629, "y": 12.473, "road": "aisle.3", "node": "n_4_12", "side": "left"}
+  - {"id": "R_4.5_11.5", "x": 4.359, "y": 11.462, "road": "aisle.3", "node": "n_4_12", "side": "right"}
+  - {"id": "R_5.5_12.5", "x": 5.427, "y": 12.554, "road": "aisle.3", "node": "n_5_12", "side": "left"}
+  - {"id": "R_5.5_11.5", "x": 5.643, "y": 11.611, "road": "aisle.3", "node": "n_5_12", "side": "right"}
+  - {"id": "R_6.5_12.5", "x": 6.415, "y": 12.435, "road": "aisle.3", "node": "n_6_12", "side": "left"}
+  - {"id": "R_6.5_11.5", "x": 6.475, "y": 11.441, "road": "aisle.3", "node": "n_6_12", "side": "right"}
+  - {"id": "R_7.5_12.5", "x": 7.546, "y": 12.528, "road": "aisle.3", "node": "n_7_12", "side": "left"}
+  - {"id": "R_7.5_11.5", "x": 7.353, "y": 11.437, "road": "aisle.3", "node": "n_7_12", "side": "right"}
+  - {"id": "R_8.5_12.5", "x": 8.482, "y": 12.481, "road": "aisle.3", "node": "n_8_12", "side": "left"}
+  - {"id": "R_8.5_11.5", "x": 8.573, "y": 11.399, "road": "aisle.3", "node": "n_8_12", "side": "right"}
+  - {"id": "R_9.5_12.5", "x": 9.376, "y": 12.475, "road": "aisle.3", "node": "n_9_12", "side": "left"}
+  - {"id": "R_9.5_11.5", "x": 9.404, "y": 11.410, "road": "aisle.3", "node": "n_9_12", "side": "right"}
+  - {"id": "R_10.5_12.5", "x": 10.641, "y": 12.545, "road": "aisle.3", "node": "n_10_12", "side": "left"}
+  - {"id": "R_10.5_11.5", "x": 10.363, "y": 11.560, "road": "aisle.3", "node": "n_10_12", "side": "right"}
+  - {"id": "R_11.5_12.5", "x": 11.386, "y": 12.606, "road": "aisle.3", "node": "n_11_12", "side": "left"}
+  - {"id": "R_11.5_11.5", "x": 11.413, "y": 11.459, "road": "aisle.3", "node": "n_11_12", "side": "right"}
+  - {"id": "R_12.5_12.5", "x": 12.363, "y": 12.435, "road": "aisle.3", "node": "P2", "side": "left"}
+  - {"id": "R_12.5_11.5", "x": 12.391, "y": 11.552, "road": "aisle.3", "node": "P2", "side": "right"}
+  - {"id": "R_13.5_12.5", "x": 13.635, "y": 12.406, "road": "aisle.3", "node": "n_13_12", "side": "left"}
+  - {"id": "R_13.5_11.5", "x": 13.426, "y": 11.580, "road": "aisle.3", "node": "n_13_12", "side": "right"}
+  - {"id": "R_14.5_12.5", "x": 14.519, "y": 12.581, "road": "aisle.3", "node": "n_14_12", "side": "left"}
+  - {"id": "R_14.5_11.5", "x": 14.446, "y": 11.397, "road": "aisle.3", "node": "n_14_12", "side": "right"}
+  - {"id": "R_15.5_12.5", "x": 15.483, "y": 12.480, "road": "aisle.3", "node": "n_15_12", "side": "left"}
+  - {"id": "R_15.5_11.5", "x": 15.387, "y": 11.532, "road": "aisle.3", "node": "n_15_12", "side": "right"}
+  - {"id": "R_16.5_12.5", "x": 16.571, "y": 12.516, "road": "aisle.3", "node": "n_16_12", "side": "left"}
+  - {"id": "R_16.5_11.5", "x": 16.557, "y": 11.557, "road": "aisle.3", "node": "n_16_12", "side": "right"}
+  - {"id": "R_17.5_12.5", "x": 17.611, "y": 12.550, "road": "aisle.3", "node": "n_17_12", "side": "left"}
+  - {"id": "R_17.5_11.5", "x": 17.444, "y": 11.591, "road": "aisle.3", "node": "n_17_12", "side": "right"}
+  - {"id": "R_18.5_12.5", "x": 18.615, "y": 12.584, "road": "aisle.3", "node": "n_18_12", "side": "left"}
+  - {"id": "R_18.5_11.5", "x": 18.626, "y": 11.381, "road": "aisle.3", "node": "n_18_12", "side": "right"}
+  - {"id": "R_19.5_12.5", "x": 19.610, "y": 12.582, "road": "aisle.3", "node": "n_19_12", "side": "left"}
+  - {"id": "R_19.5_11.5", "x": 19.451, "y": 11.420, "road": "aisle.3", "node": "n_19_12", "side": "right"}
+  - {"id": "R_20.5_12.5", "x": 20.586, "y": 12.587, "road": "aisle.3", "node": "n_20_12", "side": "left"}
+  - {"id": "R_20.5_11.5", "x": 20.476, "y": 11.392, "road": "aisle.3", "node": "n_20_12", "side": "right"}
+  - {"id": "R_21.5_12.5", "x": 21.396, "y": 12.452, "road": "aisle.3", "node": "n_21_12", "side": "left"}
+  - {"id": "R_21.5_11.5", "x": 21.548, "y": 11.568, "road": "aisle.3", "node": "n_21_12", "side": "right"}
+  - {"id": "R_22.5_12.5", "x": 22.381, "y": 12.398, "road": "aisle.3", "node": "n_22_12", "side": "left"}
+  - {"id": "R_22.5_11.5", "x": 22.539, "y": 11.489, "road": "aisle.3", "node": "n_22_12", "side": "right"}
+  - {"id": "R_23.5_12.5", "x": 23.502, "y": 12.601, "road": "aisle.3", "node": "n_23_12", "side": "left"}
+  - {"id": "R_23.5_11.5", "x": 23.354, "y": 11.537, "road": "aisle.3", "node": "n_23_12", "side": "right"}
+  - {"id": "R_24.5_12.5", "x": 24.464, "y": 12.513, "road": "aisle.3", "node": "n_24_12", "side": "left"}
+  - {"id": "R_24.5_11.5", "x": 24.412, "y": 11.577, "road": "aisle.3", "node": "n_24_12", "side": "right"}
+  - {"id": "R_25.5_12.5", "x": 25.471, "y": 12.496, "road": "aisle.3", "node": "n_25_12", "side": "left"}
+  - {"id": "R_25.5_11.5", "x": 25.537, "y": 11.480, "road": "aisle.3", "node": "n_25_12", "side": "right"}
+  - {"id": "R_26.5_12.5", "x": 26.391, "y": 12.505, "road": "aisle.3", "node": "n_26_12", "side": "left"}
+  - {"id": "R_26.5_11.5", "x": 26.391, "y": 11.496, "road": "aisle.3", "node": "n_26_12", "side": "right"}
+  - {"id": "R_27.5_12.5", "x": 27.555, "y": 12.592, "road": "aisle.3", "node": "n_27_12", "side": "left"}
+  - {"id": "R_27.5_11.5", "x": 27.505, "y": 11.508, "road": "aisle.3", "node": "n_27_12", "side": "right"}
+  - {"id": "R_28.5_12.5", "x": 28.513, "y": 12.515, "road": "aisle.3", "node": "n_28_12", "side": "left"}
+  - {"id": "R_28.5_11.5", "x": 28.425, "y": 11.472, "road": "aisle.3", "node": "n_28_12", "side": "right"}
+  - {"id": "R_29.5_12.5", "x": 29.371, "y": 12.400, "road": "aisle.3", "node": "n_29_12", "side": "left"}
+  - {"id": "R_29.5_11.5", "x": 29.585, "y": 11.411, "road": "aisle.3", "node": "n_29_12", "side": "right"}
+  - {"id": "R_30.5_12.5", "x": 30.362, "y": 12.614, "road": "aisle.3", "node": "n_30_12", "side": "left"}
+  - {"id": "R_30.5_11.5", "x": 30.389, "y": 11.406, "road": "aisle.3", "node": "n_30_12", "side": "right"}
+  - {"id": "R_-0.5_1.5", "x": -0.612, "y": 1.494, "road": "west", "node": "n_0_1", "side": "left"}
+  - {"id": "R_0.5_1.5", "x": 0.517, "y": 1.441, "road": "west", "node": "n_0_1", "side": "right"}
+  - {"id": "R_-0.5_4.5", "x": -0.416, "y": 4.566, "road": "west", "node": "n_0_4", "side": "left"}
+  - {"id": "R_0.5_4.5", "x": 0.490, "y": 4.425, "road": "west", "node": "n_0_4", "side": "right"}
+  - {"id": "R_-0.5_7.5", "x": -0.609, "y": 7.591, "road": "west", "node": "n_0_7", "side": "left"}
+  - {"id": "R_0.5_7.5", "x": 0.408, "y": 7.599, "road": "west", "node": "n_0_7", "side": "right"}
+  - {"id": "R_-0.5_10.5", "x": -0.544, "y": 10.612, "road": "west", "node": "n_0_10", "side": "left"}
+  - {"id": "R_0.5_10.5", "x": 0.448, "y": 10.553, "road": "west", "node": "n_0_10", "side": "right"}
+  - {"id": "R_29.5_1.5", "x": 29.365, "y": 1.459, "road": "east", "node": "n_30_1", "side": "left"}
+  - {"id": "R_30.5_1.5", "x": 30.577, "y": 1.595, "road": "east", "node": "n_30_1", "side": "right"}
+  - {"id": "R_29.5_4.5", "x": 29.616, "y": 4.602, "road": "east", "node": "n_30_4", "side": "left"}
+  - {"id": "R_30.5_4.5", "x": 30.636, "y": 4.546, "road": "east", "node": "n_30_4", "side": "right"}
+  - {"id": "R_29.5_7.5", "x": 29.482, "y": 7.423, "road": "east", "node": "n_30_7", "side": "left"}
+  - {"id": "R_30.5_7.5", "x": 30.541, "y": 7.566, "road": "east", "node": "n_30_7", "side": "right"}
+  - {"id": "R_29.5_10.5", "x": 29.519, "y": 10.427, "road": "east", "node": "n_30_10", "side": "left"}
+  - {"id": "R_30.5_10.5", "x": 30.534, "y": 10.532, "road": "east", "node": "n_30_10", "side": "right"}
+  - {"id": "X1", "x": 30.979, "y": 0.925, "road": null, "node": null, "side": "extra"}
+dropped:
+  - {"x": 12.5, "y": 0.5, "reason": "omit", "road": "main", "node": "n_12_0", "by": null}
