@@ -142,11 +142,12 @@ class Faults:
         r, b, truth = sc.ranges, sc.bearings, sc.truth
         keep = np.ones(len(r), dtype=bool)
         if self.knocked and len(r):
-            r = r.copy()
-            b = b.copy()
             for j, at_s, dx, dy in self.knocked:
-                if t < at_s:
+                if t < at_s or not np.any(truth == j):
                     continue
+                if r is sc.ranges:
+                    r = r.copy()
+                    b = b.copy()
                 qx, qy = float(world_xy[j, 0]), float(world_xy[j, 1])
                 r0 = math.hypot(qx - lx, qy - ly)
                 b0 = math.atan2(qy - ly, qx - lx) - heading
