@@ -58,6 +58,8 @@ class LegCounters:
     #: standing global localizations: a unique answer (the estimate reset), or ambiguous
     reloc_ok: int = 0
     reloc_ambiguous: int = 0
+    #: resets the global localizer refused as the fixes' error (its answer was the estimate)
+    resets_refused: int = 0
     #: resets and relocalizations to a pose further than 0.1 m from the truth (scoring)
     wrong_resets: int = 0
     distance: float = 0.0

@@ -312,6 +312,7 @@ class RunResult:
     reloc_ok: int = 0
     reloc_ambiguous: int = 0
     wrong_resets: int = 0
+    resets_refused: int = 0
     faults: tuple[dict[str, Any], ...] = ()
     #: why and where the AGV stopped safely (None: it did not)
     stopped: dict[str, Any] | None = None
@@ -359,7 +360,8 @@ class RunResult:
             edge_guard=edge_guard, fix_outliers=total("fix_outliers"),
             fix_max_m=math.sqrt(max(c.fix_err_max2 for c in counts)) if fixes else math.nan,
             lost_events=total("lost_events"), reloc_ok=total("reloc_ok"), reloc_ambiguous=total("reloc_ambiguous"),
-            wrong_resets=total("wrong_resets"), faults=faults, stopped=stopped,
+            wrong_resets=total("wrong_resets"), resets_refused=total("resets_refused"), faults=faults,
+            stopped=stopped,
         )
 
     def summary(self) -> dict[str, Any]:
@@ -399,6 +401,7 @@ class RunResult:
                 "lost_events": self.lost_events,
                 "relocalizations": {"ok": self.reloc_ok, "ambiguous": self.reloc_ambiguous},
                 "wrong_resets": self.wrong_resets,
+                "resets_refused": self.resets_refused,
             },
             "faults": [dict(f) for f in self.faults],
             "stopped": self.stopped,

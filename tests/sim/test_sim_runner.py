@@ -64,7 +64,12 @@ def test_heading_bias_drifts_and_pid_removes_it(tmp_path):
 
 
 def test_initial_offset_is_brought_back_without_s_curves(tmp_path):
-    m = load_mission(write_case(tmp_path, deep_merge(PERFECT, {"vehicle": {"initial_offset_m": 0.2}})))
+    # 0.2 m off the node the corner calibration fails: the run goes on from the node's pose
+    # only when the mission says so (issue 23)
+    m = load_mission(write_case(tmp_path, deep_merge(PERFECT, {"vehicle": {"initial_offset_m": 0.2},
+                                                               "start": {"case": "charger", "node": "CHG1",
+                                                                         "assume_pose": True}})))
+    assert not simulate(m.with_overrides({"start.assume_pose": False})).ok
     for scheme in ("limit", "pid"):
         r = simulate(m, scheme=scheme, record_trace=True)
         assert r.ok

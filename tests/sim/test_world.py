@@ -54,8 +54,15 @@ def test_shiny_spots_and_as_built_truth():
 NOISY_MAP = deep_merge(LINE_MAP, {"lidar": {"range_noise_m": 0.01, "bearing_noise_deg": 0.1}})
 
 
+#: a world with placement errors fails the corner calibration of the noise-free lidar and every
+#: fix after it (residuals beyond a zero noise): since issue 20 and 23 that ends the run (a failed
+#: calibration, then lost after refused scans) unless the mission assumes the node's pose and keeps
+#: the paper's path; these tests study what the lidar sees, on the paper's path
+ASSUME = {"start": {"case": "charger", "node": "CHG1", "assume_pose": True}, "localization": {"relocalize": False}}
+
+
 def _mission(tmp_path, world=None, map_data=None):
-    m = deep_merge(PERFECT, {"world": world} if world is not None else {})
+    m = deep_merge(PERFECT, {"world": world, **ASSUME} if world is not None else {})
     return load_mission(write_case(tmp_path, m, map_data))
 
 
@@ -107,7 +114,8 @@ def test_the_world_follows_the_run_seed_and_overrides(tmp_path):
 def test_batch_randomize_may_draw_the_install_error(tmp_path):
     from helpers_cli import run_cli
 
-    path = write_case(tmp_path, deep_merge(PERFECT, {"batch": {"randomize": {"world.install_error_m": [0.0, 0.02]}}}))
+    path = write_case(tmp_path, deep_merge(PERFECT, {"batch": {"randomize": {"world.install_error_m": [0.0, 0.02]}},
+                                                     **ASSUME}))
     res = run_cli("batch", path, "--runs", "2", "--workers", "1", "--json")
     assert res.exit_code == 0, res.stderr
     assert res.json()["ok"] == 2

@@ -77,11 +77,13 @@ class Recovery:
         self.reason = ""
 
     def confirm(self, ranges: np.ndarray, bearings: np.ndarray, est: PoseEKF,
-                fix: tuple[float, float, float]) -> bool:
+                fix: tuple[float, float, float]) -> str:
         """Whether a reset to ``fix`` (reference point) is confirmed by the global localizer within
-        the estimate's uncertainty and a credible slip."""
+        the estimate's uncertainty and a credible slip: ``"accept"``; ``"outlier"`` when its one
+        answer is where the estimate already is (the fix was wrong, not the estimate: no reset,
+        and the AGV is not lost); ``"lost"`` otherwise (with :attr:`reason`)."""
         if not self.enabled or self.glob is None:
-            return True  # without a global localizer the paper's refix consistency is the confirmation
+            return "accept"  # without a global localizer the paper's refix consistency is the confirmation
         std = est.std()
         # the region: the estimate's 3 sigma, a credible slip, and the confirmation's own tolerance
         pos = 3.0 * math.hypot(float(std[0]), float(std[1])) + self.max_slip + CONFIRM_TOL_M
@@ -92,13 +94,17 @@ class Recovery:
                            heading_tol_rad=head)
         if not res.ok:
             self.reason = f"reset refused: {res.reason or 'no answer'} within {pos:.2f} m of the estimate"
-            return False
+            return "lost"
         gx, gy, gh = (float(v) for v in res.pose)
         fx, fy = fix[0] + m * math.cos(fix[2]), fix[1] + m * math.sin(fix[2])
-        if math.hypot(gx - fx, gy - fy) > CONFIRM_TOL_M or abs(math.remainder(gh - fix[2], 2 * math.pi)) > CONFIRM_TOL_RAD:
-            self.reason = "reset refused: the global answer is elsewhere than the fix"
-            return False
-        return True
+        if math.hypot(gx - fx, gy - fy) <= CONFIRM_TOL_M and abs(math.remainder(gh - fix[2], 2 * math.pi)) <= CONFIRM_TOL_RAD:
+            return "accept"
+        ex, ey = x + m * math.cos(h), y + m * math.sin(h)
+        if math.hypot(gx - ex, gy - ey) <= CONFIRM_TOL_M:
+            self.refused = 0
+            return "outlier"
+        self.reason = "reset refused: the global answer is neither the fix nor the estimate"
+        return "lost"
 
     def _global(self, r: np.ndarray, b: np.ndarray, **kw: Any) -> Any:
         """The global localizer's answer on a scan; when it finds no pose that explains the whole

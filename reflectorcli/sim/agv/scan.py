@@ -216,9 +216,19 @@ class ScanHandler:
         action = dec.action
         rec = self.recovery
         if rec is not None and rec.enabled:
-            if action == "reset" and ref is not None and not rec.confirm(ranges, bearings, est, ref):
+            verdict = rec.confirm(ranges, bearings, est, ref) if action == "reset" and ref is not None else ""
+            if verdict == "lost":
                 action = dec.action = "lost"
-            elif rec.scan(len(ranges), action != "none"):
+            elif verdict == "outlier":
+                # the global localizer puts it where the estimate is: the fixes were wrong, go on
+                action = dec.action = "none"
+                self.handler.slow = False
+                self.handler._pending = None
+                lc.resets_refused += 1
+                if self.record:
+                    events += ";reset_refused"
+            elif rec.scan(len(ranges), action != "none" or (nav is not fix and fix.ok)):
+                # (navigating on the paper's fix: a scan where only it is impossible is not refused)
                 action = dec.action = "lost"
             if action == "lost":
                 lc.lost_events += 1
