@@ -403,8 +403,6 @@ class RunResult:
                 "wrong_resets": self.wrong_resets,
                 "resets_refused": self.resets_refused,
             },
-            "faults": [dict(f) for f in self.faults],
-            "stopped": self.stopped,
             "final_position_error_m": _r(self.final_position_error_m),
             "world": self.world,
             "estimator": self.estimator.as_dict() if self.estimator is not None else None,
@@ -421,6 +419,8 @@ class RunResult:
             "overrides": {k: v for k, v in self.overrides},
             "legs": [leg.as_dict() for leg in self.legs],
             **({"jobs": self.job_rows()} if self.jobs is not None else {}),
+            "faults": [dict(f) for f in self.faults],
+            "stopped": self.stopped,
         }
 
     def job_rows(self) -> list[dict[str, Any]]:

@@ -72,7 +72,9 @@ def test_a_straight_drive_along_one_row_is_refused(tmp_path):
     """A 20 m road with reflectors on its two edges only... seen from the road both rows show;
     take one row away (the other side missing) and nothing fixes the heading but the plan."""
     world = {"missing": [f"R_{x + 0.5:g}_-0.5" for x in range(-1, 20)]}
-    mission = load_mission(bag_mission(tmp_path, world=world))
+    # half the charger's corner reflectors are gone: the drive goes on from the node's pose (issue 23)
+    mission = load_mission(bag_mission(tmp_path, world=world,
+                                       start={"case": "charger", "node": "CHG1", "assume_pose": True}))
     _, bag = record_run(mission, tmp_path / "row")
     res = run_cli("map-reflectors", bag, "--map", tmp_path / "map.yaml")
     assert res.exit_code == 2, res.stdout + res.stderr

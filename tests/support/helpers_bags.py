@@ -52,6 +52,9 @@ def perturbed_pick_run(tmp_path: Path, install_error_m: float = 0.01) -> Path:
                     node=plan.node + (None,), side=plan.side + ("surveyed",))
     write_layout(built, tmp_path / "built.layout.yaml")
     text = (ROOT / "missions" / "pick-run.yaml").read_text().replace("../maps/paper-1m.yaml", str(map_path))
+    # the placement error fails the corner calibration at the charger: since issue 23 that ends the
+    # run unless the mission goes on from the node's pose
+    text = text.replace("start: {case: charger, node: CHG1}", "start: {case: charger, node: CHG1, assume_pose: true}")
     text += (f"world:\n  layout: built.layout.yaml\n  install_error_m: {install_error_m}\n"
              f"  missing: [{MISSING}]\n")
     path = tmp_path / "pick-world.yaml"
