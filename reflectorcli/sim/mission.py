@@ -456,8 +456,8 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
         elif bounds[0] > bounds[1]:
             issues.append(marked.issue(loc, f"range [{bounds[0]:g}, {bounds[1]:g}] is inverted",
                                        "write [low, high]"))
-    # ---- world (reflectorcli.sim.world)
-    from .world import world_issues
+    # ---- world (reflectorcli.sim.truth.world)
+    from .checks import world_issues
     from reflectorcli.model import budget
 
     budget.refuse_obstacles(spec.world.obstacles, marked, ("world", "obstacles"))
@@ -465,6 +465,11 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
 
     world_layout, world_obst, w_issues = world_issues(spec, path, marked, topo, layout, load_layout)
     issues += w_issues
+    if not w_issues:
+        from .checks import fault_issues
+
+        n_goals = sum(len(j) for j in spec.jobs) if spec.jobs is not None else len(spec.goals or ())
+        issues += fault_issues(spec, marked, topo, (world_layout or layout).ids, n_goals)
     if issues:
         raise InputError(issues)
 

@@ -19,9 +19,9 @@ from numpy.typing import NDArray
 from reflectorcli.units import json_float
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .estimator import Calibration
+    from .agv.estimator import Calibration
     from .mission import Leg, Mission
-    from .scoring import LegCounters
+    from .counters import LegCounters
 
 __all__ = ["Tracking", "LegResult", "RunResult", "Trace", "TraceRecorder", "tracking_figures", "leg_figures"]
 
@@ -307,6 +307,15 @@ class RunResult:
     edge_guard: bool = True
     fix_outliers: int = 0
     fix_max_m: float = math.nan
+    # ---- faults (issue 20): lost events, relocalizations, wrong resets, the fault table, a safe stop
+    lost_events: int = 0
+    reloc_ok: int = 0
+    reloc_ambiguous: int = 0
+    wrong_resets: int = 0
+    resets_refused: int = 0
+    faults: tuple[dict[str, Any], ...] = ()
+    #: why and where the AGV stopped safely (None: it did not)
+    stopped: dict[str, Any] | None = None
 
     @classmethod
     def build(cls, *, mission: Mission, seed: int, scheme: str, reached: bool, on_road: bool, timed_out: bool,
@@ -316,7 +325,8 @@ class RunResult:
               trace: Trace | None, limit_corrections: int, pid_saturated: int, wall_time_s: float,
               estimator: Estimate | None = None, calibrations: tuple[CalibrationRecord, ...] = (),
               fix_mode: str = "full", yaw_rate_loop: bool = True,
-              world: dict[str, Any] | None = None, edge_guarded: int = 0, edge_guard: bool = True) -> RunResult:
+              world: dict[str, Any] | None = None, edge_guard: bool = True,
+              faults: tuple[dict[str, Any], ...] = (), stopped: dict[str, Any] | None = None) -> RunResult:
         def total(k: str) -> int:
             return int(sum(getattr(c, k) for c in counts))
 
@@ -342,9 +352,12 @@ class RunResult:
             paper_unavailable=total("paper_unavailable"), fixes_gated=total("fixes_gated"), yaw_rate_loop=yaw_rate_loop,
             jobs=tuple(tuple(j) for j in mission.spec.jobs) if mission.spec.jobs is not None else None,
             wrong_associations=total("wrong_associations"), world=world,
-            edge_returns=total("edge_returns"), edge_fixes=total("edge_fixes"), edge_guarded=edge_guarded,
+            edge_returns=total("edge_returns"), edge_fixes=total("edge_fixes"), edge_guarded=total("edge_guarded"),
             edge_guard=edge_guard, fix_outliers=total("fix_outliers"),
             fix_max_m=math.sqrt(max(c.fix_err_max2 for c in counts)) if fixes else math.nan,
+            lost_events=total("lost_events"), reloc_ok=total("reloc_ok"), reloc_ambiguous=total("reloc_ambiguous"),
+            wrong_resets=total("wrong_resets"), resets_refused=total("resets_refused"), faults=faults,
+            stopped=stopped,
         )
 
     def summary(self) -> dict[str, Any]:
@@ -381,6 +394,10 @@ class RunResult:
                 "fix_outliers": self.fix_outliers,
                 "edge_returns": {"seen": self.edge_returns, "fixes_using": self.edge_fixes,
                                  "guard": self.edge_guard, "guarded": self.edge_guarded},
+                "lost_events": self.lost_events,
+                "relocalizations": {"ok": self.reloc_ok, "ambiguous": self.reloc_ambiguous},
+                "wrong_resets": self.wrong_resets,
+                "resets_refused": self.resets_refused,
             },
             "final_position_error_m": _r(self.final_position_error_m),
             "world": self.world,
@@ -398,6 +415,8 @@ class RunResult:
             "overrides": {k: v for k, v in self.overrides},
             "legs": [leg.as_dict() for leg in self.legs],
             **({"jobs": self.job_rows()} if self.jobs is not None else {}),
+            "faults": [dict(f) for f in self.faults],
+            "stopped": self.stopped,
         }
 
     def job_rows(self) -> list[dict[str, Any]]:
