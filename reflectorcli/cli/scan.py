@@ -193,7 +193,7 @@ def scan_cmd(
             n_track = sum(1 for p in poses if p.ok and p.mode == "tracking")
             n_glob = sum(1 for p in poses if p.ok and p.mode == "global")
             why = Counter(p.reason or "" for p in poses if not p.ok)
-            summary = Table(title=f"tracked against {locate_against}: {n_track + n_glob:,} of {len(poses):,} frames "
+            summary = FitTable(title=f"tracked against {locate_against}: {n_track + n_glob:,} of {len(poses):,} frames "
                                   f"located", title_justify="left", show_edge=False)
             summary.add_column("frames", justify="right")
             summary.add_column("how")

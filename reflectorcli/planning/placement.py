@@ -166,12 +166,6 @@ def _obstacle_hits(topo: Topology, pts: NDArray[np.float64]) -> NDArray[np.int64
     return out
 
 
-def _nearest(tree: cKDTree, x: float, y: float) -> tuple[float, int]:
-    """Distance to and index of the tree point nearest ``(x, y)``."""
-    d, k = tree.query((x, y))
-    return float(d), int(k)
-
-
 def generate_layout(topo: Topology) -> Layout:
     """Apply the placement rule of CONTRACT.md to ``topo``.
 

@@ -93,7 +93,7 @@ def fault_parts(result: RunResult) -> list[RenderableType]:
     for a run without faults or recovery events)."""
     parts: list[RenderableType] = []
     if result.faults:
-        ft = Table(title="Faults: when and where they happened, how long until the AGV noticed, how each ended",
+        ft = FitTable(title="Faults: when and where they happened, how long until the AGV noticed, how each ended",
                    title_justify="left", show_edge=False)
         for col in ("kind", "id", "t s", "at", "noticed after s", "ended"):
             ft.add_column(col, justify="right" if col in ("t s", "noticed after s") else "left")

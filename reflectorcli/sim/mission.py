@@ -485,8 +485,8 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
     if steps > MAX_STEPS:
         from reflectorcli.model import budget
 
-        loc = ("sim", "max_time_s") if spec.sim.max_time_s is not None else ("sim", "dt_s")
-        budget.refuse(marked, loc, "simulated steps", steps)
+        sim_loc = ("sim", "max_time_s") if spec.sim.max_time_s is not None else ("sim", "dt_s")
+        budget.refuse(marked, sim_loc, "simulated steps", steps)
     return mission
 
 
