@@ -58,11 +58,26 @@ def check_cmd(
         "--step-m", metavar="S", min=0.0,
         help="Sample spacing of the geometry grading (default: a tenth of the grid spacing, at most 0.1 m). "
              "Visibility gaps are exact whatever the step.")] = None,
+    unique_step_m: Annotated[float, typer.Option(
+        "--unique-step-m", metavar="S", min=0.0,
+        help="Spacing of the poses of the uniqueness proof along every road (both headings).")] = 0.25,
+    unique_tol_m: Annotated[float, typer.Option(
+        "--unique-tol-m", metavar="T", min=0.0,
+        help="Two views match when their reflectors pair up one to one within this distance.")] = 0.05,
+    require_unique: Annotated[bool, typer.Option(
+        "--require-unique",
+        help="Make every ambiguous stretch (a road pose with a look-alike elsewhere) a gap with reason "
+             "'ambiguous' (the map key localization: {require_unique: true} does the same).")] = False,
 ) -> None:
     """Prove every road is covered: from every point of every road, in both directions, at least
     two reflectors ahead and three in all must be visible (range, full hit, line of sight), the
     fix's position std must stay within --max-std-m, and calibration nodes must see all their
     corner reflectors. Exit 1 on any gap.
+
+    It also proves where one scan tells the AGV where it is: from every --unique-step-m of every road,
+    both headings, the reflectors the lidar sees are compared with those seen from every other road
+    pose; where another pose (over 0.25 m or 10 degrees away) sees the same within --unique-tol-m, both
+    are ambiguous (reported always; gaps with --require-unique).
 
     Example:
 
@@ -70,6 +85,7 @@ def check_cmd(
     """
     with handled():
         from reflectorcli.coverage.intervals import check_coverage
+        from reflectorcli.coverage.unique import check_unique, with_ambiguous_gaps
         from reflectorcli.model.layout import load_layout
         from reflectorcli.model.topology import load_map
         from reflectorcli.planning.placement import generate_layout
@@ -79,6 +95,8 @@ def check_cmd(
             refuse_clobber([("plot", plot)], [map_file, layout_file])
         if step_m is not None and not step_m > 0:
             raise UsageError("--step-m must be positive")
+        if not unique_step_m > 0:
+            raise UsageError("--unique-step-m must be positive")
         t0 = time.perf_counter()
         progress = StageProgress("checking coverage")  # the clock runs from here: loading counts too
         try:
@@ -93,19 +111,25 @@ def check_cmd(
             else:
                 lay = generate_layout(topo)
             res = check_coverage(topo, lay, max_std_m=max_std_m, step_m=step_m, progress=progress)
+            progress("uniqueness", 0.98)
+            uniq = check_unique(topo, res, lay.xy, step=unique_step_m, tol=unique_tol_m)
+            if require_unique or topo.require_unique:
+                res = with_ambiguous_gaps(topo, res, uniq)
         finally:
             progress.close()
         elapsed = time.perf_counter() - t0
         if plot is not None:
             from ..report.coverage_report import plot_coverage
 
-            plot_coverage(topo, lay, res, plot)
+            plot_coverage(topo, lay, res, plot, unique=uniq)
         if json_out:
-            emit_json(res.to_json_dict())
+            from ..report.coverage_report import check_json
+
+            emit_json(check_json(res, uniq))
         else:
             from ..report.coverage_report import coverage_summary
 
-            out.print(coverage_summary(res, elapsed_s=elapsed))
+            out.print(coverage_summary(res, elapsed_s=elapsed, unique=uniq))
             if plot is not None:
                 out.print(f"wrote drawing {plot}")
         if not res.passed:

@@ -59,7 +59,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -281,6 +281,9 @@ class CoverageResult:
     profile: GeometryProfile = field(repr=False)
     #: the exact counts along every road and direction (what ``check --plot`` colours roads by)
     counts: CountProfile | None = field(default=None, repr=False)
+    #: the visible intervals after every rule but the field of view, and the segments they lie on
+    #: (``(_Segs, _Vis)``): what :mod:`reflectorcli.coverage.unique` reads the views from
+    visibility: Any = field(default=None, repr=False)
 
     @property
     def samples(self) -> int:
@@ -418,7 +421,8 @@ def check_coverage(topo: "Topology", layout: "Layout", *, max_std_m: float = DEF
     assoc = _association(vis, segs, xy, layout.ids, m, topo)
     calib = _calibration(topo, layout, parts, r_min, r_max, refl, rule)
     report("report", 0.97)
-    return _assemble(topo, layout, segs, counts, profile, assoc, calib, max_std_m, step, hidden)
+    res = _assemble(topo, layout, segs, counts, profile, assoc, calib, max_std_m, step, hidden)
+    return replace(res, visibility=(segs, vis))
 
 
 # --- visibility intervals

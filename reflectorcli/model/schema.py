@@ -227,6 +227,13 @@ class MountSpec(Strict_):
         return self
 
 
+class MapLocalizationSpec(Strict_):
+    """What the layout must allow the AGV's localization (issue 25)."""
+
+    #: every road pose must be unique: ``check`` makes ambiguous stretches gaps (``--require-unique``)
+    require_unique: Annotated[bool, Strict()] = False
+
+
 class MapFile(Strict_):
     name: Annotated[str, Strict(), Field(min_length=1)]
     grid: GridSpec
@@ -242,6 +249,7 @@ class MapFile(Strict_):
     #: candidate mounting places for ``optimize`` and spots it must use (an existing installation)
     mounts: list[MountSpec] = []
     keep: list[Point] = []
+    localization: MapLocalizationSpec = MapLocalizationSpec()
 
 
 class MapLidarPart(BaseModel):

@@ -253,6 +253,8 @@ class Topology:
     #: candidate spots of the map's ``mounts:`` (for ``optimize``) and the ``keep:`` spots
     mount_spots: tuple[MountSpot, ...] = ()
     keep: tuple[tuple[float, float], ...] = ()
+    #: ``localization.require_unique``: ``check`` fails on ambiguous road poses
+    require_unique: bool = False
 
     @cached_property
     def node_index(self) -> dict[str, int]:
@@ -683,6 +685,7 @@ def build_topology(spec: MapFile, marked: Marked, *, partial: bool = False) -> T
         survey_max_tie=float(spec.survey.max_tie_m),
         mount_spots=mount_spots,
         keep=tuple((float(p[0]), float(p[1])) for p in spec.keep),
+        require_unique=bool(spec.localization.require_unique),
     )
 
 

@@ -19,10 +19,50 @@ from reflectorcli.model.topology import fmt_num
 
 if TYPE_CHECKING:  # pragma: no cover
     from reflectorcli.coverage.intervals import CoverageResult
+    from reflectorcli.coverage.unique import UniqueResult
     from reflectorcli.model.layout import Layout
     from reflectorcli.model.topology import Topology
 
-__all__ = ["AHEAD_CAP", "ahead_colours", "ahead_lines", "coverage_summary", "plot_coverage"]
+__all__ = ["AHEAD_CAP", "ahead_colours", "ahead_lines", "check_json", "coverage_summary", "plot_coverage",
+           "unique_summary"]
+
+
+def check_json(res: "CoverageResult", unique: "UniqueResult | None" = None) -> dict[str, Any]:
+    """The ``check --json`` object: the coverage result's, with the uniqueness proof's ``unique`` object
+    and ``roads[].ambiguous_share`` ([+, -]) added when there is one."""
+    from reflectorcli.units import json_float
+
+    d = res.to_json_dict()
+    if unique is not None:
+        d["unique"] = unique.to_json()
+        share = dict(zip(unique.road_ids, unique.road_share))
+        for r in d["roads"]:
+            a = share.get(r["road"], (0.0, 0.0))
+            r["ambiguous_share"] = [json_float(a[0]), json_float(a[1])]
+    return d
+
+
+def unique_summary(unique: "UniqueResult", *, max_rows: int = 40) -> RenderableType:
+    """The uniqueness proof: the ambiguous share, and the ambiguous stretches with look-alikes."""
+    n = len(unique.poses)
+    amb = int(unique.ambiguous.sum())
+    head = (f"Uniqueness: {100 * unique.share:.1f} % of {n:,} road poses are ambiguous (a pose every "
+            f"{fmt_num(unique.step)} m, both headings; views matched one to one within {fmt_num(unique.tol)} m)")
+    if not amb:
+        return Text(head.replace("are ambiguous", "are ambiguous: none") + ": one scan tells every pose.",
+                    style="green")
+    t = Table(title=head, title_justify="left", show_edge=False)
+    for col in ("road", "dir", "from", "to", "length m", "look-alikes", "nearest look-alike (lidar x, y, heading)"):
+        t.add_column(col, justify="right" if col in ("length m", "look-alikes") else "left")
+    rows = sorted(unique.stretches, key=lambda s: -s.length)
+    for st in rows[:max_rows]:
+        near = st.alike[0] if st.alike else None
+        t.add_row(st.road, st.direction, _pt(st.start), _pt(st.end), f"{st.length:.2f}", f"{st.alike_count:,}",
+                  "" if near is None else f"({fmt_num(near[0])}, {fmt_num(near[1])}, {fmt_num(near[2])}°)")
+    if len(rows) > max_rows:
+        t.add_row("…", "", f"{len(rows) - max_rows} more stretches (see --json)", "", "", "", "")
+    return t
+
 
 
 def _mm(v: float) -> str:
@@ -37,12 +77,18 @@ def _pt(p: tuple[float, float]) -> str:
     return f"({fmt_num(p[0])}, {fmt_num(p[1])})"
 
 
+def _pct(pm: tuple[float, float]) -> str:
+    return f"{100 * pm[0]:.0f} / {100 * pm[1]:.0f}"
+
+
 def _hidden(r: Any) -> str:
     return f"{r.hidden} / {r.counted}" if r.counted else ""
 
 
-def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: float | None = None) -> RenderableType:
-    """Per-road table, gaps, calibration and association figures of a coverage check."""
+def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: float | None = None,
+                     unique: "UniqueResult | None" = None) -> RenderableType:
+    """Per-road table, gaps, calibration and association figures of a coverage check (and the
+    uniqueness proof's stretches, when given)."""
     verdict = ("PASS", "bold green") if res.passed else ("FAIL", "bold red")
     head = Text.assemble(
         ("Coverage ", "bold"), (res.map_name, "bold cyan"), "  ", verdict, "  ",
@@ -59,21 +105,26 @@ def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: fl
     table.add_column("gap m", justify="right")
     table.add_column("worst std mm", justify="right")
     table.add_column("hidden", justify="right")
+    amb = dict(zip(unique.road_ids, unique.road_share)) if unique is not None else None
+    if amb is not None:
+        table.add_column("ambiguous %", justify="right")
     # roads with gaps first, then the rest in map order
     rows = sorted(res.roads, key=lambda r: r.gaps == 0)
     shown = rows if len(rows) <= max_rows else rows[: max_rows - 1]
     for r in shown:
         style = "red" if r.gaps else None
+        extra = [] if amb is None else [_pct(amb.get(r.road, (0.0, 0.0)))]
         table.add_row(r.road, fmt_num(r.length), f"{r.min_ahead[0]} / {r.min_ahead[1]}",
                       f"{r.min_total[0]} / {r.min_total[1]}", str(r.gaps), f"{r.gap_length:.2f}" if r.gaps else "",
-                      _mm(r.worst_std), _hidden(r), style=style)
+                      _mm(r.worst_std), _hidden(r), *extra, style=style)
     if len(shown) < len(rows):
         rest = rows[len(shown):]
         table.add_row(f"… {len(rest)} more", fmt_num(sum(r.length for r in rest)),
                       f"{min(min(r.min_ahead) for r in rest)}", f"{min(min(r.min_total) for r in rest)}",
                       str(sum(r.gaps for r in rest)), "",
                       _mm(max((r.worst_std for r in rest), default=math.nan)),
-                      f"{sum(r.hidden for r in rest)} / {sum(r.counted for r in rest)}")
+                      f"{sum(r.hidden for r in rest)} / {sum(r.counted for r in rest)}",
+                      *([] if amb is None else [""]))
     parts: list[RenderableType] = [head, table]
     counted = sum(r.counted for r in res.roads)
     if counted:
@@ -84,6 +135,9 @@ def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: fl
 
     if res.gaps:
         by = res.gaps_by_reason()
+        n_amb = sum(1 for g in res.gaps if g.reason == "ambiguous")
+        if n_amb:
+            by["ambiguous"] = n_amb
         gt = Table(title=f"Gaps ({len(res.gaps)}: " + ", ".join(f"{n} {k}" for k, n in by.items() if n) + ")",
                    title_justify="left", show_edge=False)
         for col in ("road", "dir", "reason", "from", "to", "length m"):
@@ -109,6 +163,9 @@ def coverage_summary(res: "CoverageResult", *, max_rows: int = 40, elapsed_s: fl
                           "the dead-reckoned position must stay closer than this."))
     else:
         parts.append(Text("Association margin: no two reflectors are ever seen together."))
+
+    if unique is not None:
+        parts.append(unique_summary(unique, max_rows=max_rows))
 
     bad = [c for c in res.calibration if not c.ok]
     if res.calibration:
@@ -185,10 +242,12 @@ def ahead_lines(res: "CoverageResult", offset: float, cap: int = AHEAD_CAP) -> t
     return np.stack([p0 + right, p1 + right], axis=1), val.astype(np.int64)
 
 
-def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", path: str | os.PathLike[str]) -> None:
+def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", path: str | os.PathLike[str], *,
+                  unique: "UniqueResult | None" = None) -> None:
     """The map with every road coloured by the number of reflectors visible ahead (the exact
     counts, each travel direction drawn on its right-hand side of the centre line), gaps beside the
-    road on the travel direction's right (outside the count line) and the reflectors."""
+    road on the travel direction's right (outside the count line), the ambiguous stretches of the
+    uniqueness proof further out (thin, dashed) and the reflectors."""
     from matplotlib.collections import LineCollection
     from matplotlib.colors import BoundaryNorm, ListedColormap
     from matplotlib.lines import Line2D
@@ -227,7 +286,7 @@ def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", pat
     cb.ax.tick_params(length=0)
     cb.set_label(f"reflectors visible ahead (each direction on its right; red: below the {NEED_AHEAD} a fix needs)")
 
-    colours = {"ahead": "#d50000", "total": "#ff6d00", "geometry": "#aa00ff"}
+    colours = {"ahead": "#d50000", "total": "#ff6d00", "geometry": "#aa00ff", "ambiguous": "#c51162"}
     seen: set[str] = set()
     for g in res.gaps:
         g_road = next(r for r in topo.roads if r.id == g.road)
@@ -242,8 +301,27 @@ def plot_coverage(topo: "Topology", layout: "Layout", res: "CoverageResult", pat
         else:
             ax.plot(shifted[:, 0], shifted[:, 1], color=colours[g.reason], lw=3, solid_capstyle="butt", zorder=7,
                     label=label)
+    if unique is not None:
+        _draw_ambiguous(ax, topo, unique)
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     save_figure(fig, path)
+
+
+def _draw_ambiguous(ax: Any, topo: "Topology", unique: "UniqueResult") -> None:
+    """Marks beside the road (on the travel direction's right, outside the gap line) over every
+    ambiguous stretch; a stretch of one pose is a dot."""
+    by_id = {r.id: r for r in topo.roads}
+    label: str | None = f"ambiguous: a look-alike elsewhere ({100 * unique.share:.0f} % of road poses)"
+    for st in unique.stretches:
+        road = by_id[st.road]
+        pts = _road_polyline(road, min(st.s_start, st.s_end), max(st.s_start, st.s_end))
+        off = road.width * 0.42 * (-1 if st.direction == "+" else 1)
+        shifted = _offset_polyline(pts, off)
+        if len(shifted) == 1 or np.allclose(shifted[0], shifted[-1]):
+            ax.plot([shifted[0][0]], [shifted[0][1]], marker=".", ms=3, color="#c51162", zorder=6, label=label)
+        else:
+            ax.plot(shifted[:, 0], shifted[:, 1], color="#c51162", lw=1.0, ls=(0, (2, 1)), zorder=6, label=label)
+        label = None
 
 
 def _road_polyline(road: object, s0: float, s1: float) -> np.ndarray:
