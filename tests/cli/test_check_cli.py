@@ -22,7 +22,7 @@ def check_shape(obj: dict) -> None:
     for g in obj["gaps"]:
         assert set(g) >= {"road", "direction", "from", "to", "length_m", "reason"}
         assert g["direction"] in ("+", "-")
-        assert g["reason"] in ("ahead", "total", "geometry")
+        assert g["reason"] in ("ahead", "total", "geometry", "ambiguous")
         assert len(g["from"]) == 2 and len(g["to"]) == 2 and g["length_m"] >= 0
     for c in obj["calibration_nodes"]:
         assert set(c) >= {"node", "visible", "ok"}
@@ -192,3 +192,52 @@ def test_progress_bar_goes_to_stderr_only(monkeypatch):
     assert res.exit_code == 1
     check_shape(json.loads(res.stdout))  # stdout is still exactly one JSON object
     assert {"layout", "visibility", "geometry"} <= set(calls)
+
+
+# --- the uniqueness proof (issue 25 part B)
+
+
+def test_unique_keys_always_there():
+    obj = run_cli("check", PAPER, "--json").json()
+    u = obj["unique"]
+    assert u["step_m"] == 0.25 and u["tol_m"] == 0.05
+    # the issue's figure: 72 % of paper-1m's road poses have a look-alike under the paper rule
+    assert u["share"] == pytest.approx(0.72, abs=0.005)
+    assert u["stretches"]
+    for s in u["stretches"]:
+        assert set(s) >= {"road", "direction", "from", "to", "alike"}
+        assert s["direction"] in ("+", "-") and s["alike"]
+        assert all(len(a) == 3 for a in s["alike"])
+    for r in obj["roads"]:
+        a = r["ambiguous_share"]
+        assert len(a) == 2 and all(0.0 <= v <= 1.0 for v in a)
+    assert obj["pass"] is True  # reported, not required
+
+
+def test_require_unique_fails_with_ambiguous_gaps():
+    res = run_cli("check", PAPER, "--json", "--require-unique")
+    assert res.exit_code == 1, res.stderr
+    obj = res.json()
+    assert obj["pass"] is False
+    amb = [g for g in obj["gaps"] if g["reason"] == "ambiguous"]
+    assert len(amb) == len(obj["unique"]["stretches"]) > 0
+    assert {g["reason"] for g in obj["gaps"]} == {"ambiguous"}
+
+
+def test_map_key_requires_unique(tmp_path):
+    text = PAPER.read_text() + "\nlocalization: {require_unique: true}\n"
+    m = write(tmp_path, "paper-unique.yaml", text)
+    assert run_cli("check", m, "--json").exit_code == 1
+    bad = write(tmp_path, "bad.yaml", PAPER.read_text() + "\nlocalization: {require_unique: 3}\n")
+    res = run_cli("check", bad)
+    assert res.exit_code == 2
+    assert "require_unique" in res.stderr
+
+
+def test_unique_options_and_table():
+    res = run_cli("check", PAPER, "--unique-step-m", "0.5", "--unique-tol-m", "0.02")
+    assert res.exit_code == 0, res.stderr
+    assert "Uniqueness:" in res.stdout and "ambiguous" in res.stdout
+    obj = run_cli("check", PAPER, "--json", "--unique-step-m", "0.5").json()
+    assert obj["unique"]["step_m"] == 0.5
+    assert run_cli("check", PAPER, "--unique-step-m", "0").exit_code == 2
