@@ -40,7 +40,7 @@ reflector is detected (no missed detections, no false ones).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -64,6 +64,7 @@ __all__ = [
     "UniqueResult",
     "road_poses",
     "views_from_coverage",
+    "views_from_intervals",
     "ambiguous_poses",
     "check_unique",
     "ambiguous_gaps",
@@ -176,6 +177,27 @@ class UniqueResult:
     road_ids: tuple[str, ...]
     classes: int
     candidate_pairs: int
+    #: per pose its view class, and the matched class pairs (both orders)
+    pose_class: I64 = field(default_factory=lambda: np.zeros(0, dtype=np.int64), repr=False)
+    matched: I64 = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64), repr=False)
+
+    def alike_of(self, p: int, limit: int = ALIKE_MAX) -> I64:
+        """The look-alike poses of pose ``p`` (indices), nearest first, at most ``limit``."""
+        by_class = np.argsort(self.pose_class, kind="stable")
+        class_start = np.searchsorted(self.pose_class[by_class], np.arange(self.classes + 1))
+        return _alike_idx(p, self.poses, self.pose_class, self.matched, by_class, class_start, limit)
+
+    def alike_pairs(self, per_pose: int) -> I64:
+        """Pairs (p, q), p < q, of look-alikes: every ambiguous pose with its ``per_pose`` nearest."""
+        by_class = np.argsort(self.pose_class, kind="stable")
+        class_start = np.searchsorted(self.pose_class[by_class], np.arange(self.classes + 1))
+        out = []
+        for p in np.flatnonzero(self.ambiguous).tolist():
+            for q in _alike_idx(p, self.poses, self.pose_class, self.matched, by_class, class_start,
+                                per_pose).tolist():
+                out.append((min(p, q), max(p, q)))
+        arr = np.asarray(sorted(set(out)), dtype=np.int64).reshape(-1, 2)
+        return arr
 
     @property
     def share(self) -> float:
@@ -274,12 +296,18 @@ def _merge_touching(seg: I64, refl: I64, t0: F64, t1: F64) -> tuple[I64, I64, F6
 
 def views_from_coverage(topo: "Topology", res: "CoverageResult", poses: RoadPoses, xy: F64) -> Views:
     """Every pose's view, read from the visible intervals of ``res`` (``check_coverage``'s)."""
+    if res.visibility is None:
+        raise ValueError("the coverage result carries no visibility intervals")
+    return views_from_intervals(topo, res.visibility, poses, xy)
+
+
+def views_from_intervals(topo: "Topology", visibility: Any, poses: RoadPoses, xy: F64) -> Views:
+    """Every pose's view from exact visible intervals ``(segments, intervals)`` of
+    :mod:`reflectorcli.coverage.intervals` (the field of view is applied here, per direction)."""
     from reflectorcli.coverage.intervals import _fov_clip
     from reflectorcli.geometry.visibility import LidarRule
 
-    if res.visibility is None:
-        raise ValueError("the coverage result carries no visibility intervals")
-    _segs, vis = res.visibility
+    _segs, vis = visibility
     rule = LidarRule.from_lidar(topo.lidar)
     pose_l, refl_l, x_l, y_l = [], [], [], []
     for sign, dirn in ((1, 0), (-1, 1)):
@@ -458,6 +486,12 @@ def ambiguous_poses(poses: RoadPoses, views: Views, tol: float) -> tuple[NDArray
 def _alike_list(p: int, poses: RoadPoses, cls: I64, both: I64, by_class: I64, class_start: I64
                 ) -> tuple[tuple[float, float, float], ...]:
     """The look-alike lidar poses of pose ``p``, nearest first, at most ALIKE_MAX."""
+    pick = _alike_idx(p, poses, cls, both, by_class, class_start, ALIKE_MAX)
+    return tuple((round(float(poses.lidar[q, 0]), 6) + 0.0, round(float(poses.lidar[q, 1]), 6) + 0.0,
+                  round(math.degrees(float(poses.heading[q])), 6) + 0.0) for q in pick.tolist())
+
+
+def _alike_idx(p: int, poses: RoadPoses, cls: I64, both: I64, by_class: I64, class_start: I64, limit: int) -> I64:
     c = int(cls[p])
     group = [c] + (both[both[:, 0] == c, 1].tolist() if len(both) else [])
     members = np.concatenate([by_class[class_start[g]:class_start[g + 1]] for g in group])
@@ -465,9 +499,8 @@ def _alike_list(p: int, poses: RoadPoses, cls: I64, both: I64, by_class: I64, cl
     dh = np.abs(np.angle(np.exp(1j * (poses.heading[members] - poses.heading[p]))))
     far = (d > APART_M + _EPS) | (dh > math.radians(APART_DEG) + _EPS)
     members, d = members[far], d[far]
-    pick = members[np.lexsort((members, np.round(d, 9)))[:ALIKE_MAX]]
-    return tuple((round(float(poses.lidar[q, 0]), 6) + 0.0, round(float(poses.lidar[q, 1]), 6) + 0.0,
-                  round(math.degrees(float(poses.heading[q])), 6) + 0.0) for q in pick.tolist())
+    out: I64 = members[np.lexsort((members, np.round(d, 9)))[:limit]]
+    return out
 
 
 def check_unique(topo: "Topology", res: "CoverageResult", layout_xy: Any, *, step: float = DEFAULT_STEP_M,
@@ -511,7 +544,7 @@ def check_unique(topo: "Topology", res: "CoverageResult", layout_xy: Any, *, ste
     for ri in range(len(topo.roads)):
         shares.append((share_of.get((ri, 1), 0.0), share_of.get((ri, -1), 0.0)))
     return UniqueResult(float(step), float(tol), poses, amb, alike, tuple(stretches), tuple(shares),
-                        tuple(r.id for r in topo.roads), int(cls.max(initial=-1)) + 1, int(n_cand))
+                        tuple(r.id for r in topo.roads), int(cls.max(initial=-1)) + 1, int(n_cand), cls, both)
 
 
 def ambiguous_gaps(uniq: UniqueResult) -> tuple["Gap", ...]:

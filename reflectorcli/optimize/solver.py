@@ -59,13 +59,20 @@ from reflectorcli.model.layout import MERGE_TOL, Layout
 from reflectorcli.model.topology import Topology, fmt_num
 from reflectorcli.planning.placement import corner_spots, generate_layout
 
-__all__ = ["Settings", "Uncovered", "OptimizeResult", "Candidates", "candidates_of", "optimize_layout"]
+__all__ = ["Settings", "Uncovered", "OptimizeResult", "Candidates", "candidates_of", "optimize_layout",
+           "optimize_unique", "PAPER_RULE_NOTE"]
 
 Progress = Callable[[str, float], None]
 F = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 _MAX_ROUNDS = 40
+#: rounds of look-alike cuts at most (``--unique``)
+_MAX_UNIQUE_ROUNDS = 60
+#: look-alike pairs cut per ambiguous pose and round (its nearest look-alikes)
+_CUTS_PER_POSE = 4
+#: the note that says a time-limited result is only the paper rule's layout
+PAPER_RULE_NOTE = "time limit reached before a sparser layout passed check"
 #: up to this many candidates the whole cover is solved again after each repair
 _FULL_RESOLVE_MAX = 3000
 
@@ -81,10 +88,18 @@ class Settings:
     time_limit_s: float | None = None
     #: sample spacing of the cover (metres); default a quarter of the grid spacing, at most 0.25 m
     step_m: float | None = None
+    #: also pass ``check --require-unique`` (issue 25): offset candidates and look-alike cuts
+    unique: bool = False
+    unique_step_m: float = 0.25
+    unique_tol_m: float = 0.05
 
     def to_json(self) -> dict[str, Any]:
-        return {"min_ahead": self.min_ahead, "min_total": self.min_total, "max_std_m": self.max_std_m,
-                "margin_m": self.margin_m, "time_limit_s": self.time_limit_s, "step_m": self.step_m}
+        out: dict[str, Any] = {"min_ahead": self.min_ahead, "min_total": self.min_total,
+                               "max_std_m": self.max_std_m, "margin_m": self.margin_m,
+                               "time_limit_s": self.time_limit_s, "step_m": self.step_m}
+        if self.unique:
+            out.update(unique=True, unique_step_m=self.unique_step_m, unique_tol_m=self.unique_tol_m)
+        return out
 
 
 @dataclass(frozen=True)
@@ -106,6 +121,10 @@ class Uncovered:
                 "needed": self.needed}
 
     def explain(self) -> str:
+        if self.reason == "ambiguous":
+            return (f"road '{self.road}' ({self.direction}) from [{fmt_num(round(self.start[0], 3))}, "
+                    f"{fmt_num(round(self.start[1], 3))}] to [{fmt_num(round(self.end[0], 3))}, "
+                    f"{fmt_num(round(self.end[1], 3))}]: ambiguous, and no candidate breaks a look-alike there")
         what = "ahead" if self.reason == "ahead" else "in all"
         return (f"road '{self.road}' ({self.direction}) from [{fmt_num(round(self.start[0], 3))}, "
                 f"{fmt_num(round(self.start[1], 3))}] to [{fmt_num(round(self.end[0], 3))}, "
@@ -165,6 +184,13 @@ class OptimizeResult:
     #: per road: fewest visible ahead (+, -) on the optimized layout (exact, from ``check``)
     min_ahead: tuple[tuple[str, tuple[int, int]], ...] = field(default=())
     notes: tuple[str, ...] = ()
+    #: with ``--unique``: the uniqueness proof of the layout, the count without the requirement,
+    #: and the ambiguous stretches no candidate set could make unique
+    unique: Any = None
+    reflectors_without_unique: int | None = None
+    not_unique: tuple[Uncovered, ...] = ()
+    #: a bound was proven (the LP relaxation finished, or the integer search's dual bound)
+    bound_proven: bool = True
 
     @property
     def share(self) -> float:
@@ -175,12 +201,17 @@ class OptimizeResult:
         """How far above the lower bound the count may be, relative to the bound."""
         return (self.reflectors - self.lower_bound) / self.lower_bound if self.lower_bound else 0.0
 
+    @property
+    def only_paper_rule(self) -> bool:
+        """The time limit left nothing sparser than the paper rule's own layout."""
+        return any(n.startswith(PAPER_RULE_NOTE) for n in self.notes)
+
     def to_json_dict(self, layout_path: str | None = None) -> dict[str, Any]:
-        return {
+        out = {
             "pass": self.passed,
             "reflectors": self.reflectors,
             "paper_rule": self.paper_rule,
-            "lower_bound": self.lower_bound,
+            "lower_bound": self.lower_bound if self.bound_proven else None,
             "wall_time_s": _r(self.wall_time_s),
             "layout": layout_path,
             "uncovered": [u.to_json() for u in self.uncovered],
@@ -194,6 +225,16 @@ class OptimizeResult:
             "gaps": [g.to_json() for g in self.check.gaps],
             "notes": list(self.notes),
         }
+        if self.settings.unique:
+            u = self.unique
+            out.update({
+                "unique": True,
+                "reflectors_without_unique": self.reflectors_without_unique,
+                "ambiguous_share": None if u is None else _r(u.share),
+                "ambiguous_stretches": [] if u is None else [st.to_json() for st in u.stretches],
+                "not_unique": [x.to_json() for x in self.not_unique],
+            })
+        return out
 
     def provenance(self) -> dict[str, Any]:
         return {"tool": "reflectorcli optimize", "map": self.layout.map_path, "map_name": self.layout.map_name,
@@ -205,8 +246,9 @@ class OptimizeResult:
 # ----------------------------------------------------------------------------- candidates
 
 
-def candidates_of(topo: Topology) -> Candidates:
+def candidates_of(topo: Topology, *, offsets: bool = False) -> Candidates:
     """The paper's layout plus the map's mount spots; ``keep`` and charger/station corners forced.
+    ``offsets``: also the offset spots along the road edges (:func:`.unique.offset_spots`).
 
     Raises :class:`InputError` (located) for a ``keep`` spot that is no candidate, or a mount
     spot on top of a planned reflector of a different shape.
@@ -236,6 +278,22 @@ def candidates_of(topo: Topology) -> Candidates:
         node.append(None)
         side.append("mount")
         source.append("mount")
+    if offsets:
+        from reflectorcli.optimize.unique import offset_spots
+
+        o_xy, o_road, o_side = offset_spots(topo, np.array(xy, dtype=float).reshape(-1, 2))
+        taken = set(ids)
+        for (ox, oy), orid, osd in zip(o_xy.tolist(), o_road, o_side):
+            oid = f"U_{fmt_num(round(ox, 6))}_{fmt_num(round(oy, 6))}"
+            if oid in taken:
+                continue
+            taken.add(oid)
+            ids.append(oid)
+            xy.append((ox, oy))
+            road.append(orid)
+            node.append(None)
+            side.append(osd)
+            source.append("offset")
     cxy = np.array(xy, dtype=float).reshape(-1, 2)
     cand_layout = Layout(paper.map_name, paper.diameter, paper.height, tuple(ids), cxy, tuple(road), tuple(node),
                          tuple(side), (), (), (), map_path=paper.map_path)
@@ -478,9 +536,15 @@ def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np
 
 
 def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress: Progress | None = None,
-                    log: Callable[[str], None] | None = None) -> OptimizeResult:
-    """The fewest reflectors from the candidates of ``topo`` that pass ``check`` (see the module doc)."""
-    t_start = time.perf_counter()
+                    log: Callable[[str], None] | None = None, started: float | None = None) -> OptimizeResult:
+    """The fewest reflectors from the candidates of ``topo`` that pass ``check`` (see the module doc).
+
+    ``started``: the ``time.perf_counter()`` the time limit counts from (default: now), e.g. the
+    command's start, so that loading the map counts too. With ``settings.unique`` the result also
+    passes ``check --require-unique`` (see :func:`optimize_unique`, which also reports the count
+    without the requirement).
+    """
+    t_start = time.perf_counter() if started is None else float(started)
     report = progress or (lambda stage, frac: None)
     sink = log or (lambda text: None)
 
@@ -492,7 +556,7 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
         return None if deadline is None else deadline - time.perf_counter()
 
     report("candidates", 0.0)
-    cands = candidates_of(topo)
+    cands = candidates_of(topo, offsets=settings.unique)
     n = len(cands)
     shapes = cands.shapes
     rule = LidarRule.from_lidar(topo.lidar)
@@ -548,7 +612,15 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     # what is chosen and add only what the short samples need, then prune (seconds, not minutes)
     full = n <= _FULL_RESOLVE_MAX
     rounds = 0
-    for rounds in range(1, _MAX_ROUNDS + 1):
+    # --unique: covering rows that break look-alike pairs (need 1 each), the pairs they came from
+    cuts: list[I64] = []
+    cut_of: dict[tuple[int, int], int] = {}
+    stuck: set[tuple[int, int]] = set()
+    uniq: Any = None
+    uniq_chosen: NDArray[np.bool_] | None = None
+    cviews: Any = None
+    max_rounds = _MAX_ROUNDS + (_MAX_UNIQUE_ROUNDS if settings.unique else 0)
+    for rounds in range(1, max_rounds + 1):
         report(f"cover round {rounds}", min(0.2 + 0.02 * rounds, 0.9))
         rem = remaining()
         if rem is not None and rem <= 0 and chosen is not None:
@@ -556,7 +628,8 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
             full = False  # out of time: keep what is chosen and repair (seconds, no full solve)
         if chosen is None or full:
             urows, _ = _unique_rows(rows, n)
-            sol = _solve(urows, n, cands.forced, usable, conflicts, integral=True, time_limit=rem)
+            sol = _solve(urows + [(c, 1) for c in cuts], n, cands.forced, usable, conflicts, integral=True,
+                         time_limit=rem)
             if sol.x is None:
                 if chosen is None:
                     notes.append("no cover found within the time limit" if sol.time_limited else
@@ -584,7 +657,7 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
             if full:
                 break
             before = int(chosen.sum())
-            grown = _repair(rows, chosen, cands.forced, usable, conflicts, n)
+            grown = _repair(rows, chosen, cands.forced, usable, conflicts, n, cuts)
             if grown is None:
                 notes.append("a stretch lost its last candidates to occlusion; kept the last layout")
                 break
@@ -597,15 +670,44 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
             break
         if not full:
             before = int(chosen.sum())
-            chosen = _prune(rows, chosen, cands.forced)
+            chosen = _prune(rows, chosen, cands.forced, cuts)
             if int(chosen.sum()) < before:
                 say(f"  prune drops {before - int(chosen.sum())} redundant reflector(s)")
         # the exact check as verifier
         layout = _layout_of(cands, chosen)
         res_check = check_coverage(topo, layout, max_std_m=settings.max_std_m)
         if res_check.passed and _extra_counts_ok(rows, chosen, settings):
+            if not settings.unique:
+                best_pass = (chosen, res_check)
+                break
+            from reflectorcli.coverage.unique import check_unique
+
+            uniq = check_unique(topo, res_check, layout.xy, step=settings.unique_step_m, tol=settings.unique_tol_m)
+            uniq_chosen = chosen.copy()
             best_pass = (chosen, res_check)
-            break
+            if uniq.unique:
+                say(f"  unique: no look-alike among {len(uniq.poses)} road poses")
+                break
+            if cviews is None:
+                from reflectorcli.optimize.unique import candidate_views
+
+                cviews = candidate_views(topo, shapes, uniq.poses)
+            n_new = _add_cuts(uniq, cviews, chosen, cuts, cut_of, stuck, settings.unique_tol_m)
+            say(f"  unique: {100 * uniq.share:.1f} % of road poses ambiguous; {n_new} cut(s) added, "
+                f"{len(cuts)} in all" + (f", {len(stuck)} pair(s) no single candidate breaks" if stuck else ""))
+            rem = remaining()
+            if not n_new or (rem is not None and rem <= 0):
+                if rem is not None and rem <= 0:
+                    time_limited = True
+                break
+            best_pass = None
+            if not full:
+                grown = _repair(rows, chosen, cands.forced, usable, conflicts, n, cuts)
+                if grown is None:
+                    notes.append("the look-alike cuts could not be met; kept the last layout")
+                    break
+                chosen = grown
+            continue
         added = _add_gap_samples(topo, chans, rows, res_check, settings, step, shapes, rule, np.flatnonzero(chosen))
         say(f"  check: {len(res_check.gaps)} gap(s); {added} sample(s) added")
         if not added:
@@ -621,21 +723,105 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     elif time_limited:
         # out of time before a sparser layout passed: the best found so far that passes is the
         # paper rule's own layout (with the kept spots)
-        dense = chosen | cands.forced | np.array([src != "mount" for src in cands.source], dtype=bool)
+        dense = chosen | cands.forced | np.array([src in ("paper", "extra") for src in cands.source], dtype=bool)
         dense_check = check_coverage(topo, _layout_of(cands, dense), max_std_m=settings.max_std_m)
         if dense_check.passed:
             chosen, res_check = dense, dense_check
-            notes.append("time limit reached before a sparser layout passed check: this is the paper rule's "
+            notes.append(f"{PAPER_RULE_NOTE}: this is the paper rule's "
                          "layout (plus what was chosen); run longer for a sparse one")
     layout = _layout_of(cands, chosen)
     if res_check is None or (best_pass is None and res_check.reflectors != int(chosen.sum())):
         res_check = check_coverage(topo, layout, max_std_m=settings.max_std_m)
     passed = bool(res_check.passed and _extra_counts_ok(rows, chosen, settings) and not uncovered)
+    not_unique: tuple[Uncovered, ...] = ()
+    if settings.unique:
+        from reflectorcli.coverage.unique import check_unique, with_ambiguous_gaps
+
+        if uniq is None or uniq_chosen is None or not np.array_equal(uniq_chosen, chosen):
+            uniq = check_unique(topo, res_check, layout.xy, step=settings.unique_step_m, tol=settings.unique_tol_m)
+        res_check = with_ambiguous_gaps(topo, res_check, uniq)
+        passed = passed and uniq.unique
+        not_unique = _not_unique(uniq, stuck)
     mins = tuple((r.road, r.min_ahead) for r in res_check.roads)
     report("done", 1.0)
+    bound_proven = lp.status == 0 or lower > 0
     return OptimizeResult(layout, res_check, passed, int(chosen.sum()), cands.paper_count, n, max(lower, 0),
                           float(lp_bound), time.perf_counter() - t_start, rounds, time_limited, uncovered, settings,
-                          int(cands.forced.sum()), mins, tuple(notes))
+                          int(cands.forced.sum()), mins, tuple(notes), uniq, None, not_unique, bound_proven)
+
+
+def optimize_unique(topo: Topology, settings: Settings, *, progress: Progress | None = None,
+                    log: Callable[[str], None] | None = None, started: float | None = None) -> OptimizeResult:
+    """``optimize --unique``: first the fewest reflectors without the requirement (what ``optimize``
+    gives), then with it (offset candidates and look-alike cuts); the second result, carrying the
+    first's count as ``reflectors_without_unique``. The time limit covers both."""
+    from dataclasses import replace
+
+    t0 = time.perf_counter() if started is None else float(started)
+    base = optimize_layout(topo, replace(settings, unique=False), progress=progress, log=log, started=t0)
+    res = optimize_layout(topo, replace(settings, unique=True), progress=progress, log=log, started=t0)
+    return replace(res, reflectors_without_unique=base.reflectors, wall_time_s=time.perf_counter() - t0,
+                   notes=tuple(dict.fromkeys((*base.notes, *res.notes))))
+
+
+def _add_cuts(uniq: Any, cviews: Any, chosen: NDArray[np.bool_], cuts: list[I64], cut_of: dict[tuple[int, int], int],
+              stuck: set[tuple[int, int]], tol: float) -> int:
+    """Rows that break the proof's look-alike pairs (see :mod:`.unique`); returns how many are new."""
+    from reflectorcli.optimize.unique import cut_rows
+
+    pairs = uniq.alike_pairs(_CUTS_PER_POSE)
+    fresh = [(int(p), int(q)) for p, q in pairs.tolist() if (int(p), int(q)) not in stuck]
+    new_pairs = np.array([pq for pq in fresh if pq not in cut_of], dtype=np.int64).reshape(-1, 2)
+    added = 0
+    seen_rows: set[bytes] = {c.tobytes() for c in cuts}
+    for pq, row in zip(map(tuple, new_pairs.tolist()), cut_rows(cviews, new_pairs, tol)):
+        if not len(row):
+            stuck.add((int(pq[0]), int(pq[1])))
+            continue
+        cut_of[(int(pq[0]), int(pq[1]))] = len(cuts)
+        key = row.tobytes()
+        if key not in seen_rows:
+            seen_rows.add(key)
+            cuts.append(row)
+            added += 1
+    # a pair cut before is still alike: the reflector built for it did not break it (rule 5 hid
+    # it, or it broke the pair in the other pose's favour): strike the built ones from its row
+    for pq in fresh:
+        k = cut_of.get(pq)
+        if k is None:
+            continue
+        row = cuts[k]
+        left = row[~chosen[row]]
+        if len(left) == len(row):
+            continue
+        if not len(left):
+            stuck.add(pq)
+            continue
+        cuts[k] = left
+        added += 1
+    return added
+
+
+def _not_unique(uniq: Any, stuck: set[tuple[int, int]]) -> tuple[Uncovered, ...]:
+    """The ambiguous stretches holding a pose of a pair no single candidate breaks."""
+    if not stuck or uniq is None:
+        return ()
+    bad = np.zeros(len(uniq.poses), dtype=bool)
+    for p, q in stuck:
+        if uniq.ambiguous[p]:
+            bad[p] = True
+        if uniq.ambiguous[q]:
+            bad[q] = True
+    out: list[Uncovered] = []
+    poses = uniq.poses
+    for st in uniq.stretches:
+        ri = uniq.road_ids.index(st.road)
+        sign = 1 if st.direction == "+" else -1
+        lo, hi = sorted((st.s_start, st.s_end))
+        sel = (poses.road == ri) & (poses.direction == sign) & (poses.s >= lo - 1e-9) & (poses.s <= hi + 1e-9)
+        if bad[sel].any():
+            out.append(Uncovered(st.road, st.direction, st.start, st.end, "ambiguous", 0, 1))
+    return tuple(out)
 
 
 def _counts(rows: _Rows, chosen: NDArray[np.bool_]) -> tuple[I64, I64]:
@@ -646,7 +832,7 @@ def _counts(rows: _Rows, chosen: NDArray[np.bool_]) -> tuple[I64, I64]:
 
 
 def _repair(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_], usable: NDArray[np.bool_],
-            conflicts: I64, n: int) -> NDArray[np.bool_] | None:
+            conflicts: I64, n: int, cuts: Sequence[I64] = ()) -> NDArray[np.bool_] | None:
     """The fewest candidates to add so that every short sample meets its demands (chosen kept)."""
     ahd, tot = _counts(rows, chosen)
     short = (ahd < rows.need_ahead) | (tot < rows.need_total)
@@ -660,16 +846,23 @@ def _repair(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_], u
         use[cj[chosen[ci]]] = False
         use[ci[chosen[cj]]] = False
     use |= chosen
+    urows += [(c, 1) for c in cuts if not chosen[c].any()]
     sol = _solve(urows, n, forced | chosen, use, conflicts, integral=True, time_limit=None)
     if sol.x is None:
         return None
     return sol.x | chosen
 
 
-def _prune(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """Drop chosen reflectors no sample needs (fewest-seen first). Sound: a reflector fewer hides
-    nothing more, so every pair still alive stays visible."""
+def _prune(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_],
+           cuts: Sequence[I64] = ()) -> NDArray[np.bool_]:
+    """Drop chosen reflectors no sample needs (fewest-seen first) and no look-alike cut needs.
+    Sound: a reflector fewer hides nothing more, so every pair still alive stays visible."""
     chosen = chosen.copy()
+    cut_left = [int(chosen[c].sum()) for c in cuts]
+    cuts_of: dict[int, list[int]] = {}
+    for k, c in enumerate(cuts):
+        for j in c[chosen[c]].tolist():
+            cuts_of.setdefault(j, []).append(k)
     ahd, tot = _counts(rows, chosen)
     slack_a = ahd - rows.need_ahead
     slack_t = tot - rows.need_total
@@ -685,7 +878,11 @@ def _prune(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_]) ->
         a, b = starts[j], starts[j + 1]
         smp = ps[a:b]
         ah = pa[a:b]
+        if any(cut_left[k] <= 1 for k in cuts_of.get(int(j), ())):
+            continue
         if np.all(slack_t[smp] >= 1) and np.all(slack_a[smp[ah]] >= 1):
+            for k in cuts_of.get(int(j), ()):
+                cut_left[k] -= 1
             chosen[j] = False
             np.subtract.at(slack_t, smp, 1)
             np.subtract.at(slack_a, smp[ah], 1)
