@@ -13,7 +13,8 @@ from reflectorcli.optimize.solver import (
     Uncovered,
     candidates_of,
     optimize_layout,
+    optimize_unique,
 )
 
 __all__ = ["Candidates", "OptimizeResult", "Settings", "Uncovered", "candidates_of", "layout_text",
-           "optimize_layout", "write_optimized"]
+           "optimize_layout", "optimize_unique", "write_optimized"]

@@ -73,6 +73,8 @@ _MAX_UNIQUE_ROUNDS = 60
 _CUTS_PER_POSE = 4
 #: the note that says a time-limited result is only the paper rule's layout
 PAPER_RULE_NOTE = "time limit reached before a sparser layout passed check"
+#: a look-alike cut: candidates that break the pair alone, and counterpart pairs of which one must be built
+Cut = tuple[I64, I64]
 #: up to this many candidates the whole cover is solved again after each repair
 _FULL_RESOLVE_MAX = 3000
 
@@ -238,7 +240,8 @@ class OptimizeResult:
 
     def provenance(self) -> dict[str, Any]:
         return {"tool": "reflectorcli optimize", "map": self.layout.map_path, "map_name": self.layout.map_name,
-                "settings": self.settings.to_json(), "lower_bound": self.lower_bound, "lp_bound": _r(self.lp_bound),
+                "settings": self.settings.to_json(),
+                "lower_bound": self.lower_bound if self.bound_proven else None, "lp_bound": _r(self.lp_bound),
                 "paper_rule": self.paper_rule, "candidates": self.candidates, "pass": self.passed,
                 "time_limited": self.time_limited}
 
@@ -497,10 +500,16 @@ def _unique_rows(rows: _Rows, n_cand: int) -> tuple[list[tuple[NDArray[np.int64]
 
 
 def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np.bool_], usable: NDArray[np.bool_],
-           conflicts: I64, *, integral: bool, time_limit: float | None) -> _Solve:
+           conflicts: I64, *, integral: bool, time_limit: float | None, cuts: Sequence[Cut] = ()) -> _Solve:
     from scipy.optimize import Bounds, LinearConstraint, milp
     from scipy.sparse import csr_matrix
 
+    # look-alike cuts (see .unique): one continuous z in [0, 1] per candidate pair (c, c') of any
+    # cut's M, at most 1 only when exactly one of the two is built
+    twins = np.unique(np.concatenate([m for _, m in cuts]), axis=0) if any(len(m) for _, m in cuts) else \
+        np.zeros((0, 2), dtype=np.int64)
+    n_z = len(twins)
+    n_all = n + n_z
     indptr = [0]
     cols: list[NDArray[np.int64]] = []
     lb = []
@@ -511,22 +520,44 @@ def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np
     constraints = []
     if rows:
         col = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
-        a = csr_matrix((np.ones(len(col)), col, np.array(indptr)), shape=(len(rows), n))
+        a = csr_matrix((np.ones(len(col)), col, np.array(indptr)), shape=(len(rows), n_all))
         constraints.append(LinearConstraint(a, np.array(lb, dtype=float), np.inf))
     if len(conflicts):
         nc = len(conflicts)
-        b = csr_matrix((np.ones(2 * nc), conflicts.reshape(-1), np.arange(0, 2 * nc + 1, 2)), shape=(nc, n))
+        b = csr_matrix((np.ones(2 * nc), conflicts.reshape(-1), np.arange(0, 2 * nc + 1, 2)), shape=(nc, n_all))
         constraints.append(LinearConstraint(b, -np.inf, 1.0))
+    if cuts:
+        c_cols: list[I64] = []
+        c_ptr = [0]
+        for d, m in cuts:
+            zc = n + np.searchsorted(twins[:, 0] * (n + 1) + twins[:, 1], m[:, 0] * (n + 1) + m[:, 1]) if len(m) \
+                else np.zeros(0, dtype=np.int64)
+            row = np.concatenate([d, zc]).astype(np.int64)
+            c_cols.append(row)
+            c_ptr.append(c_ptr[-1] + len(row))
+        cc = np.concatenate(c_cols)
+        constraints.append(LinearConstraint(csr_matrix((np.ones(len(cc)), cc, np.array(c_ptr)),
+                                                       shape=(len(cuts), n_all)), 1.0, np.inf))
+    if n_z:
+        zi = n + np.arange(n_z)
+        # z - x_c - x_c' <= 0 and z + x_c + x_c' <= 2
+        cols_z = np.stack([zi, twins[:, 0], twins[:, 1]], axis=1).reshape(-1)
+        ptr = np.arange(0, 3 * n_z + 1, 3)
+        constraints.append(LinearConstraint(csr_matrix((np.tile([1.0, -1.0, -1.0], n_z), cols_z, ptr),
+                                                       shape=(n_z, n_all)), -np.inf, 0.0))
+        constraints.append(LinearConstraint(csr_matrix((np.ones(3 * n_z), cols_z, ptr), shape=(n_z, n_all)),
+                                            -np.inf, 2.0))
     opts: dict[str, Any] = {"disp": False, "presolve": True}
     if time_limit is not None:
         opts["time_limit"] = max(float(time_limit), 0.5)
-    ub = usable.astype(float)
-    lo = (forced & usable).astype(float)
-    res = milp(np.ones(n), integrality=np.ones(n) if integral else np.zeros(n), bounds=Bounds(lo, ub),
-               constraints=constraints, options=opts)
+    ub = np.concatenate([usable.astype(float), np.ones(n_z)])
+    lo = np.concatenate([(forced & usable).astype(float), np.zeros(n_z)])
+    cost = np.concatenate([np.ones(n), np.zeros(n_z)])
+    integ = np.concatenate([np.ones(n) if integral else np.zeros(n), np.zeros(n_z)])
+    res = milp(cost, integrality=integ, bounds=Bounds(lo, ub), constraints=constraints, options=opts)
     x = None
     if res.x is not None:
-        x = res.x > 0.5 if integral else None
+        x = res.x[:n] > 0.5 if integral else None
     dual = float(getattr(res, "mip_dual_bound", np.nan) or np.nan) if integral else float(res.fun or np.nan)
     limited = res.status == 1
     return _Solve(x, float(res.fun) if res.fun is not None else math.nan, dual, int(res.status), limited)
@@ -564,8 +595,21 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     # large maps sample more coarsely (the verifier adds samples wherever a gap slips through)
     step = (float(settings.step_m) if settings.step_m else
             min(0.25, spacing / 4.0) if n <= _FULL_RESOLVE_MAX else min(0.5, spacing / 2.0))
+    def fallback(stage: str) -> OptimizeResult:
+        say(f"time limit reached during {stage}: the paper rule's layout")
+        report("check", 0.9)
+        return _paper_fallback(topo, cands, settings, t_start, stage)
+
+    def out_of_time() -> bool:
+        rem = remaining()
+        return rem is not None and rem <= 0
+
+    if out_of_time():
+        return fallback("loading the map and the candidates")
     report("visibility", 0.05)
     chans = _channels(topo, shapes, rule)
+    if out_of_time():
+        return fallback("the candidates' visibility along the roads")
     say(f"{n} candidates ({cands.paper_count} of the paper rule, {int(cands.forced.sum())} forced), "
         f"{len(chans)} road channels")
 
@@ -594,6 +638,8 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
         say(f"{len(uncovered)} stretch(es) no layout from the candidates can cover")
         _drop_uncoverable(rows)
 
+    if out_of_time():
+        return fallback("the cover's rows")
     report("bound", 0.15)
     urows, _ = _unique_rows(rows, n)
     say(f"{len(rows.s)} samples, {len(urows)} distinct cover rows")
@@ -613,7 +659,7 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     full = n <= _FULL_RESOLVE_MAX
     rounds = 0
     # --unique: covering rows that break look-alike pairs (need 1 each), the pairs they came from
-    cuts: list[I64] = []
+    cuts: list[Cut] = []
     cut_of: dict[tuple[int, int], int] = {}
     stuck: set[tuple[int, int]] = set()
     uniq: Any = None
@@ -628,8 +674,7 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
             full = False  # out of time: keep what is chosen and repair (seconds, no full solve)
         if chosen is None or full:
             urows, _ = _unique_rows(rows, n)
-            sol = _solve(urows + [(c, 1) for c in cuts], n, cands.forced, usable, conflicts, integral=True,
-                         time_limit=rem)
+            sol = _solve(urows, n, cands.forced, usable, conflicts, integral=True, time_limit=rem, cuts=cuts)
             if sol.x is None:
                 if chosen is None:
                     notes.append("no cover found within the time limit" if sol.time_limited else
@@ -764,42 +809,74 @@ def optimize_unique(topo: Topology, settings: Settings, *, progress: Progress | 
                    notes=tuple(dict.fromkeys((*base.notes, *res.notes))))
 
 
-def _add_cuts(uniq: Any, cviews: Any, chosen: NDArray[np.bool_], cuts: list[I64], cut_of: dict[tuple[int, int], int],
+def _cut_met(cut: Cut, chosen: NDArray[np.bool_]) -> bool:
+    d, m = cut
+    return bool(chosen[d].any() or (len(m) and bool((chosen[m[:, 0]] != chosen[m[:, 1]]).any())))
+
+
+def _add_cuts(uniq: Any, cviews: Any, chosen: NDArray[np.bool_], cuts: list[Cut], cut_of: dict[tuple[int, int], int],
               stuck: set[tuple[int, int]], tol: float) -> int:
-    """Rows that break the proof's look-alike pairs (see :mod:`.unique`); returns how many are new."""
+    """Rows that break the proof's look-alike pairs (see :mod:`.unique`); returns how many are new
+    or narrowed."""
     from reflectorcli.optimize.unique import cut_rows
 
     pairs = uniq.alike_pairs(_CUTS_PER_POSE)
     fresh = [(int(p), int(q)) for p, q in pairs.tolist() if (int(p), int(q)) not in stuck]
     new_pairs = np.array([pq for pq in fresh if pq not in cut_of], dtype=np.int64).reshape(-1, 2)
     added = 0
-    seen_rows: set[bytes] = {c.tobytes() for c in cuts}
-    for pq, row in zip(map(tuple, new_pairs.tolist()), cut_rows(cviews, new_pairs, tol)):
-        if not len(row):
-            stuck.add((int(pq[0]), int(pq[1])))
+    seen_rows: dict[bytes, int] = {c[0].tobytes() + b"|" + c[1].tobytes(): k for k, c in enumerate(cuts)}
+    for pq, cut in zip(map(tuple, new_pairs.tolist()), cut_rows(cviews, new_pairs, tol)):
+        key_pq = (int(pq[0]), int(pq[1]))
+        if not len(cut[0]) and not len(cut[1]):
+            stuck.add(key_pq)
             continue
-        cut_of[(int(pq[0]), int(pq[1]))] = len(cuts)
-        key = row.tobytes()
-        if key not in seen_rows:
-            seen_rows.add(key)
-            cuts.append(row)
-            added += 1
-    # a pair cut before is still alike: the reflector built for it did not break it (rule 5 hid
-    # it, or it broke the pair in the other pose's favour): strike the built ones from its row
+        key = cut[0].tobytes() + b"|" + cut[1].tobytes()
+        if key in seen_rows:
+            cut_of[key_pq] = seen_rows[key]
+            continue
+        seen_rows[key] = cut_of[key_pq] = len(cuts)
+        cuts.append(cut)
+        added += 1
+    # a pair cut before is still alike: what was built for it did not break it (rule 5 hid it):
+    # strike the breakers built from its row
     for pq in fresh:
         k = cut_of.get(pq)
-        if k is None:
+        if k is None or not _cut_met(cuts[k], chosen):
             continue
-        row = cuts[k]
-        left = row[~chosen[row]]
-        if len(left) == len(row):
-            continue
-        if not len(left):
+        d, m = cuts[k]
+        d2 = d[~chosen[d]]
+        m2 = m[chosen[m[:, 0]] == chosen[m[:, 1]]] if len(m) else m
+        if not len(d2) and not len(m2):
             stuck.add(pq)
             continue
-        cuts[k] = left
+        cuts[k] = (d2, m2)
         added += 1
     return added
+
+
+def _paper_fallback(topo: Topology, cands: Candidates, settings: Settings, t_start: float,
+                    stage: str) -> OptimizeResult:
+    """Out of time before any cover was solved: the paper rule's layout (with the kept spots),
+    checked; no bound is proven."""
+    dense = cands.forced | np.array([src in ("paper", "extra") for src in cands.source], dtype=bool)
+    layout = _layout_of(cands, dense)
+    res_check = check_coverage(topo, layout, max_std_m=settings.max_std_m)
+    notes = [f"{PAPER_RULE_NOTE}: this is the paper rule's layout; the time limit ran out during {stage}, "
+             "before any cover was solved (run longer for a sparse one)"]
+    uniq = None
+    passed = bool(res_check.passed and settings.min_ahead <= 2 and settings.min_total <= 3)
+    if settings.min_ahead > 2 or settings.min_total > 3:
+        notes.append("--min-ahead / --min-total above check's 2 / 3 were not verified")
+    if settings.unique:
+        from reflectorcli.coverage.unique import check_unique, with_ambiguous_gaps
+
+        uniq = check_unique(topo, res_check, layout.xy, step=settings.unique_step_m, tol=settings.unique_tol_m)
+        res_check = with_ambiguous_gaps(topo, res_check, uniq)
+        passed = passed and uniq.unique
+    mins = tuple((r.road, r.min_ahead) for r in res_check.roads)
+    return OptimizeResult(layout, res_check, passed, int(dense.sum()), cands.paper_count, len(cands), 0, 0.0,
+                          time.perf_counter() - t_start, 0, True, (), settings, int(cands.forced.sum()), mins,
+                          tuple(notes), uniq, None, (), False)
 
 
 def _not_unique(uniq: Any, stuck: set[tuple[int, int]]) -> tuple[Uncovered, ...]:
@@ -832,7 +909,7 @@ def _counts(rows: _Rows, chosen: NDArray[np.bool_]) -> tuple[I64, I64]:
 
 
 def _repair(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_], usable: NDArray[np.bool_],
-            conflicts: I64, n: int, cuts: Sequence[I64] = ()) -> NDArray[np.bool_] | None:
+            conflicts: I64, n: int, cuts: Sequence[Cut] = ()) -> NDArray[np.bool_] | None:
     """The fewest candidates to add so that every short sample meets its demands (chosen kept)."""
     ahd, tot = _counts(rows, chosen)
     short = (ahd < rows.need_ahead) | (tot < rows.need_total)
@@ -846,23 +923,22 @@ def _repair(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_], u
         use[cj[chosen[ci]]] = False
         use[ci[chosen[cj]]] = False
     use |= chosen
-    urows += [(c, 1) for c in cuts if not chosen[c].any()]
-    sol = _solve(urows, n, forced | chosen, use, conflicts, integral=True, time_limit=None)
+    open_cuts = [c for c in cuts if not _cut_met(c, chosen)]
+    sol = _solve(urows, n, forced | chosen, use, conflicts, integral=True, time_limit=None, cuts=open_cuts)
     if sol.x is None:
         return None
     return sol.x | chosen
 
 
 def _prune(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_],
-           cuts: Sequence[I64] = ()) -> NDArray[np.bool_]:
+           cuts: Sequence[Cut] = ()) -> NDArray[np.bool_]:
     """Drop chosen reflectors no sample needs (fewest-seen first) and no look-alike cut needs.
     Sound: a reflector fewer hides nothing more, so every pair still alive stays visible."""
     chosen = chosen.copy()
-    cut_left = [int(chosen[c].sum()) for c in cuts]
     cuts_of: dict[int, list[int]] = {}
-    for k, c in enumerate(cuts):
-        for j in c[chosen[c]].tolist():
-            cuts_of.setdefault(j, []).append(k)
+    for k, (d, m) in enumerate(cuts):
+        for j in np.unique(np.concatenate([d, m.reshape(-1)])).tolist():
+            cuts_of.setdefault(int(j), []).append(k)
     ahd, tot = _counts(rows, chosen)
     slack_a = ahd - rows.need_ahead
     slack_t = tot - rows.need_total
@@ -878,11 +954,14 @@ def _prune(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_],
         a, b = starts[j], starts[j + 1]
         smp = ps[a:b]
         ah = pa[a:b]
-        if any(cut_left[k] <= 1 for k in cuts_of.get(int(j), ())):
-            continue
         if np.all(slack_t[smp] >= 1) and np.all(slack_a[smp[ah]] >= 1):
-            for k in cuts_of.get(int(j), ()):
-                cut_left[k] -= 1
+            mine = cuts_of.get(int(j), ())
+            if mine:
+                chosen[j] = False
+                still = all(_cut_met(cuts[k], chosen) for k in mine)
+                chosen[j] = True
+                if not still:
+                    continue
             chosen[j] = False
             np.subtract.at(slack_t, smp, 1)
             np.subtract.at(slack_a, smp[ah], 1)

@@ -12,12 +12,15 @@ added to the cover of :mod:`.solver`:
    (:mod:`reflectorcli.coverage.unique`) lists the look-alike pairs. A pair ``(p, q)`` is broken
    by building any candidate that ``p`` could see (rules 1-4, exact intervals) at a place in its
    lidar frame where ``q`` has no candidate within the tolerance (or the other way round): then
-   one view holds a reflector the other cannot match. So every pair gives a covering row
-   ``sum(x_c for c in D(p, q)) >= 1`` and the cover is solved again, until the proof finds no
-   look-alike (rule 5 may hide the breaker: a pair that comes back with its row met has the
-   built members struck from its row). A pair whose row is empty cannot be broken by any
-   reflector that stands alone (the candidates look the same from both poses): it is reported as
-   not made unique, like an uncovered stretch.
+   one view holds a reflector the other cannot match. Candidates that do have a counterpart
+   ``c'`` at the same place in the other frame break the pair when exactly one of ``c, c'`` is
+   built. So every pair gives a row ``sum(x_c for c in D) + sum(z_cc' for (c, c') in M) >= 1``
+   with ``z_cc' <= x_c + x_c'`` and ``z_cc' <= 2 - x_c - x_c'`` (``z`` continuous in [0, 1], one
+   per candidate pair, shared by all rows) and the cover is solved again, until the proof finds
+   no look-alike (rule 5 may hide the breaker: a pair that comes back with its row met has the
+   built breakers struck from its row). A pair with an empty row (``D`` and ``M`` empty) cannot
+   be told apart by any layout from the candidates: it is reported as not made unique, like an
+   uncovered stretch.
 """
 
 from __future__ import annotations
@@ -108,9 +111,11 @@ def candidate_views(topo: "Topology", shapes: Any, poses: "RoadPoses") -> "Views
     return views_from_intervals(topo, (segs, vis), poses, xy)
 
 
-def cut_rows(cviews: "Views", pairs: I64, tol: float) -> list[I64]:
-    """Per look-alike pair ``(p, q)``: the candidates that break it when built (sorted; empty
-    when no single candidate can)."""
+def cut_rows(cviews: "Views", pairs: I64, tol: float) -> list[tuple[I64, I64]]:
+    """Per look-alike pair ``(p, q)``: the candidates that break it when built alone (``D``, sorted),
+    and the counterpart pairs ``(c, c')`` (``M``, rows ``c < c'``) standing at the same place in the
+    two lidar frames, of which building exactly one breaks it. Both empty: no layout from the
+    candidates tells ``p`` from ``q``."""
     if not len(pairs):
         return []
     poses = np.unique(pairs)
@@ -128,16 +133,32 @@ def cut_rows(cviews: "Views", pairs: I64, tol: float) -> list[I64]:
     a = np.searchsorted(poses, pairs[:, 0])
     b = np.searchsorted(poses, pairs[:, 1])
     lim = tol * (1.0 + 1e-9) + 1e-12
-    out_rows: list[list[I64]] = [[] for _ in range(len(pairs))]
+    lone_rows: list[list[I64]] = [[] for _ in range(len(pairs))]
+    twin_rows: list[list[I64]] = [[] for _ in range(len(pairs))]
     for src, dst in ((a, b), (b, a)):
         n_src = cnt[src]
         pr = np.repeat(np.arange(len(pairs)), n_src)
         rows = np.repeat(start[src], n_src) + (np.arange(int(n_src.sum())) - np.repeat(np.cumsum(n_src) - n_src, n_src))
         q = np.column_stack([pts[rows], np.repeat(dst, n_src) * gap])
-        d, _ = tree.query(q, k=1, distance_upper_bound=lim)
+        d, nb = tree.query(q, k=1, distance_upper_bound=lim)
         lone = ~np.isfinite(d)
         pr_l, c_l = pr[lone], cand[rows[lone]]
         bounds = np.searchsorted(pr_l, np.arange(len(pairs) + 1))
+        hit = ~lone
+        pr_t = pr[hit]
+        c1 = cand[rows[hit]]
+        c2 = cand[np.asarray(nb, dtype=np.int64)[hit]]
+        tw = np.stack([np.minimum(c1, c2), np.maximum(c1, c2)], axis=1)
+        keep = tw[:, 0] != tw[:, 1]
+        pr_t, tw = pr_t[keep], tw[keep]
+        tb = np.searchsorted(pr_t, np.arange(len(pairs) + 1))
         for i in range(len(pairs)):
-            out_rows[i].append(c_l[bounds[i]:bounds[i + 1]])
-    return [np.unique(np.concatenate(r)).astype(np.int64) for r in out_rows]
+            lone_rows[i].append(c_l[bounds[i]:bounds[i + 1]])
+            twin_rows[i].append(tw[tb[i]:tb[i + 1]])
+    out = []
+    for lr, tr in zip(lone_rows, twin_rows):
+        d_row = np.unique(np.concatenate(lr)).astype(np.int64)
+        m_row = np.concatenate(tr).reshape(-1, 2)
+        m_row = np.unique(m_row, axis=0).astype(np.int64) if len(m_row) else np.zeros((0, 2), dtype=np.int64)
+        out.append((d_row, m_row))
+    return out

@@ -22,11 +22,26 @@ def optimize_summary(res: "OptimizeResult", *, max_rows: int = 40) -> Renderable
     share = f"{100 * res.share:.1f} %" if res.paper_rule else "-"
     head = Text.from_markup(
         f"{res.layout.map_name}: {verdict} · [bold]{res.reflectors:,}[/] reflectors "
-        f"({share} of the paper rule's {res.paper_rule:,}) · lower bound {res.lower_bound:,} "
-        f"(LP {res.lp_bound:.1f}; at most {100 * res.gap:.1f} % above optimal) · "
-        f"{res.candidates:,} candidates, {res.forced} forced · {res.rounds} round(s) · {res.wall_time_s:.1f} s"
-        + (" · [yellow]time limit: best found so far[/]" if res.time_limited else ""))
+        f"({share} of the paper rule's {res.paper_rule:,}) · "
+        + (f"lower bound {res.lower_bound:,} (LP {res.lp_bound:.1f}; at most {100 * res.gap:.1f} % above optimal) · "
+           if res.bound_proven else "no lower bound proven · ")
+        + f"{res.candidates:,} candidates, {res.forced} forced · {res.rounds} round(s) · {res.wall_time_s:.1f} s"
+        + (" · [yellow]time limit: ONLY THE PAPER RULE[/]" if res.only_paper_rule else
+           " · [yellow]time limit: best found so far[/]" if res.time_limited else ""))
     parts: list[RenderableType] = [head]
+    if res.settings.unique:
+        u = res.unique
+        without = res.reflectors_without_unique
+        extra = ""
+        if without is not None:
+            extra = (f"; {without:,} reflectors without the requirement"
+                     + (f" ({100 * without / res.paper_rule:.1f} % of the paper rule)" if res.paper_rule else ""))
+        if u is not None and u.unique:
+            parts.append(Text(f"unique: no road pose has a look-alike ({len(u.poses):,} poses every "
+                              f"{u.step:g} m, both headings){extra}", style="green"))
+        elif u is not None:
+            parts.append(Text(f"NOT unique: {100 * u.share:.1f} % of {len(u.poses):,} road poses still have a "
+                              f"look-alike, in {len(u.stretches)} stretch(es){extra}", style="red"))
     c = res.check
     parts.append(Text(f"check: {len(c.gaps)} gap(s), worst position std {c.worst_std * 1000:.2f} mm, "
                       f"association margin {c.association.margin:.3f} m, "
