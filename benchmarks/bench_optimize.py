@@ -56,7 +56,7 @@ def main() -> None:
         crc, _, _ = _run("check", str(m), "--layout", str(out), "--json")
         share = d["reflectors"] / d["paper_rule"]
         gap = (d["reflectors"] - d["lower_bound"]) / d["lower_bound"] if d["lower_bound"] else 0.0
-        print(f"{m.stem:22} {d['reflectors']:6d} {d['paper_rule']:6d} {100 * share:6.1f}% {d['lower_bound']:6d} "
+        print(f"{m.stem:22} {d['reflectors']:6d} {d['paper_rule']:6d} {100 * share:6.1f}% {d['lower_bound'] or 0:6d} "
               f"{100 * gap:5.1f}% {wall:7.1f} {'pass' if crc == 0 else 'FAIL':>6}"
               + (" (time limit)" if d.get("time_limited") else ""))
         ok &= crc == 0 and share <= 0.5 and gap <= 0.2
