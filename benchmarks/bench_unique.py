@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -28,12 +29,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 CLI = [sys.executable, "-c", "from reflectorcli.cli import main; main()"]
 MAPS = ["paper-1m", "fine-0.5m", "distribution-centre", "nav350-aisles", "front-270"]
+#: CPU seconds (user + sys) of every command run, in order
+CPU_S: list[float] = []
 
 
 def _run(*args: str) -> tuple[int, dict, float, str]:
+    """Exit code, JSON, wall time and stderr of one command; its CPU time (user + sys) goes to CPU_S."""
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([*CLI, *args], capture_output=True, cwd=ROOT, text=True)
     wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU_S.append((r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime))
     if proc.returncode not in (0, 1):
         sys.exit(f"{' '.join(args)} failed ({proc.returncode}): {proc.stderr[-2000:]}")
     return proc.returncode, json.loads(proc.stdout), wall, proc.stderr
@@ -50,18 +57,20 @@ def main() -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     print(f"load: {os.getloadavg()[0]:.2f} (1 min) on {os.cpu_count()} cores")
     print("\n1. check under the paper rule (poses every 0.25 m, both headings, tolerance 0.05 m)")
-    print(f"{'map':22} {'reflectors':>10} {'poses':>7} {'ambiguous':>10} {'stretches':>9} {'check s':>8}")
+    print(f"{'map':22} {'reflectors':>10} {'poses':>7} {'ambiguous':>10} {'stretches':>9} {'wall s':>7} {'cpu s':>6}")
     for name in args.maps:
         m = ROOT / "maps" / f"{name}.yaml"
-        walls = []
+        walls, cpus = [], []
         runs = args.repeats if name == "distribution-centre" else 1
         for _ in range(runs):
             _, d, wall, _ = _run("check", str(m), "--json")
             walls.append(wall)
+            cpus.append(CPU_S[-1])
         u = d["unique"]
         print(f"{name:22} {d['reflectors']:10d} {u['poses']:7d} {100 * u['share']:9.1f}% {len(u['stretches']):9d} "
-              f"{statistics.median(walls):8.2f}" + (f"  (median of {runs}: {', '.join(f'{w:.2f}' for w in walls)};"
-                                                   " goal <= 5 s)" if runs > 1 else ""))
+              f"{statistics.median(walls):7.2f} {statistics.median(cpus):6.2f}"
+              + (f"  (medians of {runs}; wall {', '.join(f'{w:.2f}' for w in walls)}; goal <= 5 s whole process)"
+                 if runs > 1 else ""))
     print("\n2. optimize --unique, then check --layout OUT --require-unique")
     print(f"{'map':22} {'unique':>7} {'without':>8} {'paper':>6} {'share':>7} {'w/o share':>9} {'ambig.':>7} "
           f"{'wall s':>7} {'check':>6}")

@@ -333,28 +333,27 @@ def views_from_intervals(topo: "Topology", visibility: Any, poses: RoadPoses, xy
 
 # ----------------------------------------------------------------------------- look-alikes
 
-#: per-row hash pieces of 21 bits: their sums per pose stay exact in float64 (bincount) up to
-#: 2**32 rows, and four of them make an 84-bit, order-free fingerprint of a view
+#: a row's 64-bit hash is cut into three pieces of 21 bits: their sums per pose stay exact in
+#: float64 (bincount) up to 2**32 rows, and together make a 63-bit, order-free fingerprint
 _HASH_BITS = 21
-_HASH_MULT = (0x9E3779B97F4A7C15, 0xC2B2AE3D27D4EB4F, 0x165667B19E3779F9, 0xD6E8FEB86659FD93)
 
 
 def _classes(views: Views) -> tuple[I64, I64]:
     """Poses with identical views (to a micrometre, as multisets of points): class per pose and the
     first pose of each class. The fingerprint is a sum of per-point hashes, so no sort of the rows
-    is needed; equal views always share it, and two different views share all 84 bits with
-    probability about 2**-84."""
+    is needed; equal views always share it, and two different views of the same count share all
+    63 bits with probability about 2**-63."""
     qx = np.rint(views.x * 1e6).astype(np.int64).view(np.uint64)
     qy = np.rint(views.y * 1e6).astype(np.int64).view(np.uint64)
     cols: list[F64] = [views.count().astype(np.float64)]
     with np.errstate(over="ignore"):
-        base = qx * np.uint64(0x2545F4914F6CDD1D) ^ (qy + np.uint64(0x632BE59BD9B4E019))
-        for mult in _HASH_MULT:
-            z = base * np.uint64(mult)
-            z ^= z >> np.uint64(29)
-            z *= np.uint64(0xBF58476D1CE4E5B9)
-            z ^= z >> np.uint64(32)
-            piece = (z >> np.uint64(64 - _HASH_BITS)).astype(np.float64)
+        z = qx * np.uint64(0x9E3779B97F4A7C15) ^ (qy * np.uint64(0xC2B2AE3D27D4EB4F) + np.uint64(0x632BE59BD9B4E019))
+        z ^= z >> np.uint64(31)
+        z *= np.uint64(0xBF58476D1CE4E5B9)
+        z ^= z >> np.uint64(29)
+        mask = np.uint64((1 << _HASH_BITS) - 1)
+        for shift in (0, _HASH_BITS, 2 * _HASH_BITS):
+            piece = ((z >> np.uint64(shift)) & mask).astype(np.float64)
             cols.append(np.asarray(np.bincount(views.pose, piece, views.n_poses), dtype=np.float64))
     order = np.lexsort(cols[::-1])
     keys = np.stack([c[order] for c in cols], axis=1)
