@@ -62,6 +62,13 @@ def optimize_summary(res: "OptimizeResult", *, max_rows: int = 40) -> Renderable
         for item in res.uncovered[:max_rows]:
             u.add_row(item.explain())
         parts.append(u)
+    if res.not_unique:
+        nu = Table(title="not unique: no layout from the candidates tells these poses from their look-alikes",
+                   title_justify="left", show_edge=False)
+        nu.add_column("stretch")
+        for item in res.not_unique[:max_rows]:
+            nu.add_row(item.explain())
+        parts.append(nu)
     for note in res.notes:
         parts.append(Text(f"note: {note}"))
     return Group(*parts)
@@ -90,5 +97,12 @@ def plot_optimized(topo: "Topology", res: "OptimizeResult", path: str | os.PathL
     for k, u in enumerate(res.uncovered):
         ax.plot([u.start[0], u.end[0]], [u.start[1], u.end[1]], color="#d50000", lw=3, zorder=7,
                 label="uncovered" if k == 0 else None)
+    for k, u in enumerate(res.not_unique):
+        ax.plot([u.start[0], u.end[0]], [u.start[1], u.end[1]], color="#c51162", lw=2, ls=(0, (2, 1)), zorder=7,
+                label="not unique: no candidate breaks a look-alike" if k == 0 else None)
+    offsets = [k for k, i in enumerate(res.layout.ids) if i.startswith("U_")]
+    if offsets:
+        ax.scatter(res.layout.xy[offsets, 0], res.layout.xy[offsets, 1], s=14, marker="D", facecolors="none",
+                   edgecolors="#c51162", lw=0.8, zorder=6, label=f"off the rule's spots, for uniqueness ({len(offsets)})")
     ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, frameon=False)
     save_figure(fig, path)
