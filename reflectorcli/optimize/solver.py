@@ -567,8 +567,13 @@ def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np
 
 
 def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress: Progress | None = None,
-                    log: Callable[[str], None] | None = None, started: float | None = None) -> OptimizeResult:
+                    log: Callable[[str], None] | None = None, started: float | None = None,
+                    start_ids: Sequence[str] | None = None) -> OptimizeResult:
     """The fewest reflectors from the candidates of ``topo`` that pass ``check`` (see the module doc).
+
+    ``start_ids``: on maps solved by repair (over 3,000 candidates), start from these chosen
+    candidates instead of solving the first cover (``optimize --unique`` starts from the plain
+    optimum and repairs it).
 
     ``started``: the ``time.perf_counter()`` the time limit counts from (default: now), e.g. the
     command's start, so that loading the map counts too. With ``settings.unique`` the result also
@@ -650,6 +655,11 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     say(f"LP relaxation bound {lp_bound:.2f} -> at least {lower} reflectors")
 
     chosen: NDArray[np.bool_] | None = None
+    if start_ids is not None and n > _FULL_RESOLVE_MAX:
+        index = {cid: k for k, cid in enumerate(cands.ids)}
+        chosen = cands.forced.copy()
+        chosen[[index[i] for i in start_ids if i in index]] = True
+        say(f"starting from {int(chosen.sum())} reflectors (the plain optimum), repairing")
     time_limited = False
     notes: list[str] = []
     res_check: CoverageResult | None = None
@@ -804,7 +814,10 @@ def optimize_unique(topo: Topology, settings: Settings, *, progress: Progress | 
 
     t0 = time.perf_counter() if started is None else float(started)
     base = optimize_layout(topo, replace(settings, unique=False), progress=progress, log=log, started=t0)
-    res = optimize_layout(topo, replace(settings, unique=True), progress=progress, log=log, started=t0)
+    # large maps (repair mode) start from the plain optimum: the cuts then add what breaks the
+    # look-alikes instead of a cover solved again over four times the candidates
+    res = optimize_layout(topo, replace(settings, unique=True), progress=progress, log=log, started=t0,
+                          start_ids=base.layout.ids if base.passed and not base.only_paper_rule else None)
     return replace(res, reflectors_without_unique=base.reflectors, wall_time_s=time.perf_counter() - t0,
                    notes=tuple(dict.fromkeys((*base.notes, *res.notes))))
 

@@ -114,3 +114,14 @@ def test_time_limit_counts_from_the_start():
 
 # the goal on paper-1m (0 % ambiguous at <= 25 % of the paper rule) takes a minute: it is
 # benchmarks/bench_unique.py's figure, not a test
+
+
+def test_repair_mode_starts_from_the_plain_optimum_and_cuts(monkeypatch):
+    import reflectorcli.optimize.solver as solver
+
+    monkeypatch.setattr(solver, "_FULL_RESOLVE_MAX", 100)  # paper-1m's candidates go by repair
+    topo = load_map(PAPER)
+    res = optimize_unique(topo, Settings(unique=True))
+    assert res.passed and res.unique.unique
+    assert _unique_of(topo, res.layout).unique
+    assert check_coverage(topo, res.layout).passed
