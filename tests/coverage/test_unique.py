@@ -203,6 +203,26 @@ def test_tolerance_decides_a_near_match():
     assert loose.share > 0
 
 
+def test_ambiguity_grows_with_the_tolerance():
+    """Views that match within a tolerance match within any larger one: the ambiguous set and
+    every pose's look-alike count can only grow."""
+    rng = np.random.default_rng(21)
+    topo = topo_from({"roads": [{"id": "a", "points": [[0, 0], [10, 0]]}, {"id": "b", "points": [[5, -4], [5, 4]]}],
+                      "lidar": {"max_range_m": 5.0, "mount_x_m": 0.2}})
+    xy = np.array([(x + 0.5, y) for x in range(-2, 12) for y in (-0.6, 0.6)]
+                  + [(x, y + 0.5) for x in (4.4, 5.6) for y in range(-5, 5)], dtype=float)
+    xy += rng.normal(0.0, 0.03, size=xy.shape)
+    lay = custom_layout(topo, xy)
+    prev = None
+    for tol in (0.0, 0.02, 0.05, 0.1, 0.2):
+        u, _ = proof(topo, lay, tol=tol)
+        if prev is not None:
+            assert (u.ambiguous | ~prev.ambiguous).all()
+            assert (u.alike_count >= prev.alike_count).all()
+        prev = u
+    assert prev is not None and prev.share > 0
+
+
 def test_require_unique_turns_stretches_into_gaps():
     topo = row_map()
     lay = custom_layout(topo, [(x + 0.5, 0.7) for x in range(-8, 20)] + [(x + 0.5, -0.7) for x in range(-8, 20)])
