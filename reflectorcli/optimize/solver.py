@@ -648,7 +648,10 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     report("bound", 0.15)
     urows, _ = _unique_rows(rows, n)
     say(f"{len(rows.s)} samples, {len(urows)} distinct cover rows")
-    lp = _solve(urows, n, cands.forced, usable, conflicts, integral=False, time_limit=remaining())
+    lp_limit = remaining()
+    if start_ids is not None and n > _FULL_RESOLVE_MAX and lp_limit is not None:
+        lp_limit = 0.1 * lp_limit  # starting from a layout: the bound must not eat the repair's time
+    lp = _solve(urows, n, cands.forced, usable, conflicts, integral=False, time_limit=lp_limit)
     # a time-limited LP gives no bound (its objective is not yet optimal)
     lp_bound = lp.fun if lp.status == 0 and math.isfinite(lp.fun) else 0.0
     lower = int(math.ceil(lp_bound - 1e-6))
