@@ -760,9 +760,10 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
                 break
             best_pass = None
             if not full:
-                grown = _repair(rows, chosen, cands.forced, usable, conflicts, n, cuts)
+                grown = _repair(rows, chosen, cands.forced, usable, conflicts, n, cuts, time_limit=remaining())
                 if grown is None:
-                    notes.append("the look-alike cuts could not be met; kept the last layout")
+                    notes.append("the look-alike cuts could not be met (or not in time); kept the last layout")
+                    best_pass = (chosen, res_check)
                     break
                 chosen = grown
             continue
@@ -925,7 +926,8 @@ def _counts(rows: _Rows, chosen: NDArray[np.bool_]) -> tuple[I64, I64]:
 
 
 def _repair(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_], usable: NDArray[np.bool_],
-            conflicts: I64, n: int, cuts: Sequence[Cut] = ()) -> NDArray[np.bool_] | None:
+            conflicts: I64, n: int, cuts: Sequence[Cut] = (), time_limit: float | None = None
+            ) -> NDArray[np.bool_] | None:
     """The fewest candidates to add so that every short sample meets its demands (chosen kept)."""
     ahd, tot = _counts(rows, chosen)
     short = (ahd < rows.need_ahead) | (tot < rows.need_total)
@@ -940,7 +942,7 @@ def _repair(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_], u
         use[ci[chosen[cj]]] = False
     use |= chosen
     open_cuts = [c for c in cuts if not _cut_met(c, chosen)]
-    sol = _solve(urows, n, forced | chosen, use, conflicts, integral=True, time_limit=None, cuts=open_cuts)
+    sol = _solve(urows, n, forced | chosen, use, conflicts, integral=True, time_limit=time_limit, cuts=open_cuts)
     if sol.x is None:
         return None
     return sol.x | chosen
