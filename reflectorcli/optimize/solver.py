@@ -60,13 +60,22 @@ from reflectorcli.model.topology import Topology, fmt_num
 from reflectorcli.model.vocab import Side
 from reflectorcli.planning.placement import corner_spots, generate_layout
 
-__all__ = ["Settings", "Uncovered", "OptimizeResult", "Candidates", "candidates_of", "optimize_layout"]
+__all__ = ["Settings", "Uncovered", "OptimizeResult", "Candidates", "candidates_of", "optimize_layout",
+           "optimize_unique", "PAPER_RULE_NOTE"]
 
 Progress = Callable[[str, float], None]
 F = NDArray[np.float64]
 I64 = NDArray[np.int64]
 
 _MAX_ROUNDS = 40
+#: rounds of look-alike cuts at most (``--unique``)
+_MAX_UNIQUE_ROUNDS = 60
+#: look-alike pairs cut per ambiguous pose and round (its nearest look-alikes)
+_CUTS_PER_POSE = 4
+#: the note that says a time-limited result is only the paper rule's layout
+PAPER_RULE_NOTE = "time limit reached before a sparser layout passed check"
+#: a look-alike cut: candidates that break the pair alone, and counterpart pairs of which one must be built
+Cut = tuple[I64, I64]
 #: up to this many candidates the whole cover is solved again after each repair
 _FULL_RESOLVE_MAX = 3000
 
@@ -82,10 +91,18 @@ class Settings:
     time_limit_s: float | None = None
     #: sample spacing of the cover (metres); default a quarter of the grid spacing, at most 0.25 m
     step_m: float | None = None
+    #: also pass ``check --require-unique`` (issue 25): offset candidates and look-alike cuts
+    unique: bool = False
+    unique_step_m: float = 0.25
+    unique_tol_m: float = 0.05
 
     def to_json(self) -> dict[str, Any]:
-        return {"min_ahead": self.min_ahead, "min_total": self.min_total, "max_std_m": self.max_std_m,
-                "margin_m": self.margin_m, "time_limit_s": self.time_limit_s, "step_m": self.step_m}
+        out: dict[str, Any] = {"min_ahead": self.min_ahead, "min_total": self.min_total,
+                               "max_std_m": self.max_std_m, "margin_m": self.margin_m,
+                               "time_limit_s": self.time_limit_s, "step_m": self.step_m}
+        if self.unique:
+            out.update(unique=True, unique_step_m=self.unique_step_m, unique_tol_m=self.unique_tol_m)
+        return out
 
 
 @dataclass(frozen=True)
@@ -107,6 +124,10 @@ class Uncovered:
                 "needed": self.needed}
 
     def explain(self) -> str:
+        if self.reason == "ambiguous":
+            return (f"road '{self.road}' ({self.direction}) from [{fmt_num(round(self.start[0], 3))}, "
+                    f"{fmt_num(round(self.start[1], 3))}] to [{fmt_num(round(self.end[0], 3))}, "
+                    f"{fmt_num(round(self.end[1], 3))}]: ambiguous, and no candidate breaks a look-alike there")
         what = "ahead" if self.reason == "ahead" else "in all"
         return (f"road '{self.road}' ({self.direction}) from [{fmt_num(round(self.start[0], 3))}, "
                 f"{fmt_num(round(self.start[1], 3))}] to [{fmt_num(round(self.end[0], 3))}, "
@@ -166,6 +187,13 @@ class OptimizeResult:
     #: per road: fewest visible ahead (+, -) on the optimized layout (exact, from ``check``)
     min_ahead: tuple[tuple[str, tuple[int, int]], ...] = field(default=())
     notes: tuple[str, ...] = ()
+    #: with ``--unique``: the uniqueness proof of the layout, the count without the requirement,
+    #: and the ambiguous stretches no candidate set could make unique
+    unique: Any = None
+    reflectors_without_unique: int | None = None
+    not_unique: tuple[Uncovered, ...] = ()
+    #: a bound was proven (the LP relaxation finished, or the integer search's dual bound)
+    bound_proven: bool = True
 
     @property
     def share(self) -> float:
@@ -176,12 +204,17 @@ class OptimizeResult:
         """How far above the lower bound the count may be, relative to the bound."""
         return (self.reflectors - self.lower_bound) / self.lower_bound if self.lower_bound else 0.0
 
+    @property
+    def only_paper_rule(self) -> bool:
+        """The time limit left nothing sparser than the paper rule's own layout."""
+        return any(n.startswith(PAPER_RULE_NOTE) for n in self.notes)
+
     def to_json_dict(self, layout_path: str | None = None) -> dict[str, Any]:
-        return {
+        out = {
             "pass": self.passed,
             "reflectors": self.reflectors,
             "paper_rule": self.paper_rule,
-            "lower_bound": self.lower_bound,
+            "lower_bound": self.lower_bound if self.bound_proven else None,
             "wall_time_s": _r(self.wall_time_s),
             "layout": layout_path,
             "uncovered": [u.to_json() for u in self.uncovered],
@@ -195,10 +228,21 @@ class OptimizeResult:
             "gaps": [g.to_json() for g in self.check.gaps],
             "notes": list(self.notes),
         }
+        if self.settings.unique:
+            u = self.unique
+            out.update({
+                "unique": True,
+                "reflectors_without_unique": self.reflectors_without_unique,
+                "ambiguous_share": None if u is None else _r(u.share),
+                "ambiguous_stretches": [] if u is None else [st.to_json() for st in u.stretches],
+                "not_unique": [x.to_json() for x in self.not_unique],
+            })
+        return out
 
     def provenance(self) -> dict[str, Any]:
         return {"tool": "reflectorcli optimize", "map": self.layout.map_path, "map_name": self.layout.map_name,
-                "settings": self.settings.to_json(), "lower_bound": self.lower_bound, "lp_bound": _r(self.lp_bound),
+                "settings": self.settings.to_json(),
+                "lower_bound": self.lower_bound if self.bound_proven else None, "lp_bound": _r(self.lp_bound),
                 "paper_rule": self.paper_rule, "candidates": self.candidates, "pass": self.passed,
                 "time_limited": self.time_limited}
 
@@ -217,8 +261,9 @@ def _unique_id(ident: str, taken: set[str]) -> str:
     return out
 
 
-def candidates_of(topo: Topology) -> Candidates:
+def candidates_of(topo: Topology, *, offsets: bool = False) -> Candidates:
     """The paper's layout plus the map's mount spots; ``keep`` and charger/station corners forced.
+    ``offsets``: also the offset spots along the road edges (:func:`.unique.offset_spots`).
 
     Raises :class:`InputError` (located) for a ``keep`` spot that is no candidate, or a mount
     spot on top of a planned reflector of a different shape.
@@ -249,6 +294,22 @@ def candidates_of(topo: Topology) -> Candidates:
         node.append(None)
         side.append("mount")
         source.append("mount")
+    if offsets:
+        from reflectorcli.optimize.unique import offset_spots
+
+        o_xy, o_road, o_side = offset_spots(topo, np.array(xy, dtype=float).reshape(-1, 2))
+        taken = set(ids)
+        for (ox, oy), orid, osd in zip(o_xy.tolist(), o_road, o_side):
+            oid = f"U_{fmt_num(round(ox, 6))}_{fmt_num(round(oy, 6))}"
+            if oid in taken:
+                continue
+            taken.add(oid)
+            ids.append(oid)
+            xy.append((ox, oy))
+            road.append(orid)
+            node.append(None)
+            side.append(osd)
+            source.append("offset")
     cxy = np.array(xy, dtype=float).reshape(-1, 2)
     cand_layout = Layout(paper.map_name, paper.diameter, paper.height, tuple(ids), cxy, tuple(road), tuple(node),
                          tuple(side), (), (), (), map_path=paper.map_path)
@@ -453,10 +514,16 @@ def _unique_rows(rows: _Rows, n_cand: int) -> tuple[list[tuple[NDArray[np.int64]
 
 
 def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np.bool_], usable: NDArray[np.bool_],
-           conflicts: I64, *, integral: bool, time_limit: float | None) -> _Solve:
+           conflicts: I64, *, integral: bool, time_limit: float | None, cuts: Sequence[Cut] = ()) -> _Solve:
     from scipy.optimize import Bounds, LinearConstraint, milp
     from scipy.sparse import csr_matrix
 
+    # look-alike cuts (see .unique): one continuous z in [0, 1] per candidate pair (c, c') of any
+    # cut's M, at most 1 only when exactly one of the two is built
+    twins = np.unique(np.concatenate([m for _, m in cuts]), axis=0) if any(len(m) for _, m in cuts) else \
+        np.zeros((0, 2), dtype=np.int64)
+    n_z = len(twins)
+    n_all = n + n_z
     indptr = [0]
     cols: list[NDArray[np.int64]] = []
     lb = []
@@ -467,21 +534,44 @@ def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np
     constraints = []
     if rows:
         col = np.concatenate(cols) if cols else np.zeros(0, dtype=np.int64)
-        a = csr_matrix((np.ones(len(col)), col, np.array(indptr)), shape=(len(rows), n))
+        a = csr_matrix((np.ones(len(col)), col, np.array(indptr)), shape=(len(rows), n_all))
         constraints.append(LinearConstraint(a, np.array(lb, dtype=float), np.inf))
     if len(conflicts):
         nc = len(conflicts)
-        b = csr_matrix((np.ones(2 * nc), conflicts.reshape(-1), np.arange(0, 2 * nc + 1, 2)), shape=(nc, n))
+        b = csr_matrix((np.ones(2 * nc), conflicts.reshape(-1), np.arange(0, 2 * nc + 1, 2)), shape=(nc, n_all))
         constraints.append(LinearConstraint(b, -np.inf, 1.0))
-    ub = usable.astype(float)
-    lo = (forced & usable).astype(float)
-    res = milp(np.ones(n), integrality=np.full(n, 1 if integral else 0, dtype=np.int64), bounds=Bounds(lo, ub),
-               constraints=constraints,
-               options=({"disp": False, "presolve": True} if time_limit is None
-                        else {"disp": False, "presolve": True, "time_limit": max(float(time_limit), 0.5)}))
+    if cuts:
+        c_cols: list[I64] = []
+        c_ptr = [0]
+        for d, m in cuts:
+            zc = n + np.searchsorted(twins[:, 0] * (n + 1) + twins[:, 1], m[:, 0] * (n + 1) + m[:, 1]) if len(m) \
+                else np.zeros(0, dtype=np.int64)
+            row = np.concatenate([d, zc]).astype(np.int64)
+            c_cols.append(row)
+            c_ptr.append(c_ptr[-1] + len(row))
+        cc = np.concatenate(c_cols)
+        constraints.append(LinearConstraint(csr_matrix((np.ones(len(cc)), cc, np.array(c_ptr)),
+                                                       shape=(len(cuts), n_all)), 1.0, np.inf))
+    if n_z:
+        zi = n + np.arange(n_z)
+        # z - x_c - x_c' <= 0 and z + x_c + x_c' <= 2
+        cols_z = np.stack([zi, twins[:, 0], twins[:, 1]], axis=1).reshape(-1)
+        ptr = np.arange(0, 3 * n_z + 1, 3)
+        constraints.append(LinearConstraint(csr_matrix((np.tile([1.0, -1.0, -1.0], n_z), cols_z, ptr),
+                                                       shape=(n_z, n_all)), -np.inf, 0.0))
+        constraints.append(LinearConstraint(csr_matrix((np.ones(3 * n_z), cols_z, ptr), shape=(n_z, n_all)),
+                                            -np.inf, 2.0))
+    opts: dict[str, Any] = {"disp": False, "presolve": True}
+    if time_limit is not None:
+        opts["time_limit"] = max(float(time_limit), 0.5)
+    ub = np.concatenate([usable.astype(float), np.ones(n_z)])
+    lo = np.concatenate([(forced & usable).astype(float), np.zeros(n_z)])
+    cost = np.concatenate([np.ones(n), np.zeros(n_z)])
+    integ = np.concatenate([np.ones(n) if integral else np.zeros(n), np.zeros(n_z)])
+    res = milp(cost, integrality=integ, bounds=Bounds(lo, ub), constraints=constraints, options=opts)
     x = None
     if res.x is not None:
-        x = res.x > 0.5 if integral else None
+        x = res.x[:n] > 0.5 if integral else None
     dual = float(getattr(res, "mip_dual_bound", np.nan) or np.nan) if integral else float(res.fun or np.nan)
     limited = res.status == 1
     return _Solve(x, float(res.fun) if res.fun is not None else math.nan, dual, int(res.status), limited)
@@ -491,9 +581,20 @@ def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np
 
 
 def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress: Progress | None = None,
-                    log: Callable[[str], None] | None = None) -> OptimizeResult:
-    """The fewest reflectors from the candidates of ``topo`` that pass ``check`` (see the module doc)."""
-    t_start = time.perf_counter()
+                    log: Callable[[str], None] | None = None, started: float | None = None,
+                    start_ids: Sequence[str] | None = None) -> OptimizeResult:
+    """The fewest reflectors from the candidates of ``topo`` that pass ``check`` (see the module doc).
+
+    ``start_ids``: on maps solved by repair (over 3,000 candidates), start from these chosen
+    candidates instead of solving the first cover (``optimize --unique`` starts from the plain
+    optimum and repairs it).
+
+    ``started``: the ``time.perf_counter()`` the time limit counts from (default: now), e.g. the
+    command's start, so that loading the map counts too. With ``settings.unique`` the result also
+    passes ``check --require-unique`` (see :func:`optimize_unique`, which also reports the count
+    without the requirement).
+    """
+    t_start = time.perf_counter() if started is None else float(started)
     report = progress or (lambda stage, frac: None)
     sink = log or (lambda text: None)
 
@@ -505,7 +606,7 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
         return None if deadline is None else deadline - time.perf_counter()
 
     report("candidates", 0.0)
-    cands = candidates_of(topo)
+    cands = candidates_of(topo, offsets=settings.unique)
     n = len(cands)
     shapes = cands.shapes
     rule = LidarRule.from_lidar(topo.lidar)
@@ -513,8 +614,21 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     # large maps sample more coarsely (the verifier adds samples wherever a gap slips through)
     step = (float(settings.step_m) if settings.step_m else
             min(0.25, spacing / 4.0) if n <= _FULL_RESOLVE_MAX else min(0.5, spacing / 2.0))
+    def fallback(stage: str) -> OptimizeResult:
+        say(f"time limit reached during {stage}: the paper rule's layout")
+        report("check", 0.9)
+        return _paper_fallback(topo, cands, settings, t_start, stage)
+
+    def out_of_time() -> bool:
+        rem = remaining()
+        return rem is not None and rem <= 0
+
+    if out_of_time():
+        return fallback("loading the map and the candidates")
     report("visibility", 0.05)
     chans = _channels(topo, shapes, rule)
+    if out_of_time():
+        return fallback("the candidates' visibility along the roads")
     say(f"{n} candidates ({cands.paper_count} of the paper rule, {int(cands.forced.sum())} forced), "
         f"{len(chans)} road channels")
 
@@ -555,16 +669,26 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
         say(f"{len(uncovered)} stretch(es) no layout from the candidates can cover")
         _drop_uncoverable(rows)
 
+    if out_of_time():
+        return fallback("the cover's rows")
     report("bound", 0.15)
     urows, _ = _unique_rows(rows, n)
     say(f"{len(rows.s)} samples, {len(urows)} distinct cover rows")
-    lp = _solve(urows, n, cands.forced, usable, conflicts, integral=False, time_limit=remaining())
+    lp_limit = remaining()
+    if start_ids is not None and n > _FULL_RESOLVE_MAX and lp_limit is not None:
+        lp_limit = 0.1 * lp_limit  # starting from a layout: the bound must not eat the repair's time
+    lp = _solve(urows, n, cands.forced, usable, conflicts, integral=False, time_limit=lp_limit)
     # a time-limited LP gives no bound (its objective is not yet optimal)
     lp_bound = lp.fun if lp.status == 0 and math.isfinite(lp.fun) else 0.0
     lower = int(math.ceil(lp_bound - 1e-6))
     say(f"LP relaxation bound {lp_bound:.2f} -> at least {lower} reflectors")
 
     chosen: NDArray[np.bool_] | None = None
+    if start_ids is not None and n > _FULL_RESOLVE_MAX:
+        index = {cid: k for k, cid in enumerate(cands.ids)}
+        chosen = cands.forced.copy()
+        chosen[[index[i] for i in start_ids if i in index]] = True
+        say(f"starting from {int(chosen.sum())} reflectors (the plain optimum), repairing")
     time_limited = False
     notes: list[str] = []
     res_check: CoverageResult | None = None
@@ -573,7 +697,15 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     # what is chosen and add only what the short samples need, then prune (seconds, not minutes)
     full = n <= _FULL_RESOLVE_MAX
     rounds = 0
-    for rounds in range(1, _MAX_ROUNDS + 1):
+    # --unique: covering rows that break look-alike pairs (need 1 each), the pairs they came from
+    cuts: list[Cut] = []
+    cut_of: dict[tuple[int, int], int] = {}
+    stuck: set[tuple[int, int]] = set()
+    uniq: Any = None
+    uniq_chosen: NDArray[np.bool_] | None = None
+    cviews: Any = None
+    max_rounds = _MAX_ROUNDS + (_MAX_UNIQUE_ROUNDS if settings.unique else 0)
+    for rounds in range(1, max_rounds + 1):
         report(f"cover round {rounds}", min(0.2 + 0.02 * rounds, 0.9))
         rem = remaining()
         if rem is not None and rem <= 0 and chosen is not None:
@@ -581,7 +713,7 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
             full = False  # out of time: keep what is chosen and repair (seconds, no full solve)
         if chosen is None or full:
             urows, _ = _unique_rows(rows, n)
-            sol = _solve(urows, n, cands.forced, usable, conflicts, integral=True, time_limit=rem)
+            sol = _solve(urows, n, cands.forced, usable, conflicts, integral=True, time_limit=rem, cuts=cuts)
             if sol.x is None:
                 if chosen is None:
                     notes.append("no cover found within the time limit" if sol.time_limited else
@@ -609,7 +741,7 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
             if full:
                 break
             before = int(chosen.sum())
-            grown = _repair(rows, chosen, cands.forced, usable, conflicts, n)
+            grown = _repair(rows, chosen, cands.forced, usable, conflicts, n, cuts)
             if grown is None:
                 notes.append("a stretch lost its last candidates to occlusion; kept the last layout")
                 break
@@ -622,15 +754,45 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
             break
         if not full:
             before = int(chosen.sum())
-            chosen = _prune(rows, chosen, cands.forced)
+            chosen = _prune(rows, chosen, cands.forced, cuts)
             if int(chosen.sum()) < before:
                 say(f"  prune drops {before - int(chosen.sum())} redundant reflector(s)")
         # the exact check as verifier
         layout = _layout_of(cands, chosen)
         res_check = check_coverage(topo, layout, max_std_m=settings.max_std_m)
         if res_check.passed and _extra_counts_ok(rows, chosen, settings):
+            if not settings.unique:
+                best_pass = (chosen, res_check)
+                break
+            from reflectorcli.coverage.unique import check_unique
+
+            uniq = check_unique(topo, res_check, layout.xy, step=settings.unique_step_m, tol=settings.unique_tol_m)
+            uniq_chosen = chosen.copy()
             best_pass = (chosen, res_check)
-            break
+            if uniq.unique:
+                say(f"  unique: no look-alike among {len(uniq.poses)} road poses")
+                break
+            if cviews is None:
+                from reflectorcli.optimize.unique import candidate_views
+
+                cviews = candidate_views(topo, shapes, uniq.poses)
+            n_new = _add_cuts(uniq, cviews, chosen, cuts, cut_of, stuck, settings.unique_tol_m)
+            say(f"  unique: {100 * uniq.share:.1f} % of road poses ambiguous; {n_new} cut(s) added, "
+                f"{len(cuts)} in all" + (f", {len(stuck)} pair(s) no single candidate breaks" if stuck else ""))
+            rem = remaining()
+            if not n_new or (rem is not None and rem <= 0):
+                if rem is not None and rem <= 0:
+                    time_limited = True
+                break
+            best_pass = None
+            if not full:
+                grown = _repair(rows, chosen, cands.forced, usable, conflicts, n, cuts, time_limit=remaining())
+                if grown is None:
+                    notes.append("the look-alike cuts could not be met (or not in time); kept the last layout")
+                    best_pass = (chosen, res_check)
+                    break
+                chosen = grown
+            continue
         added = _add_gap_samples(topo, chans, rows, res_check, settings, step, shapes, rule, np.flatnonzero(chosen))
         say(f"  check: {len(res_check.gaps)} gap(s); {added} sample(s) added")
         if not added:
@@ -646,21 +808,140 @@ def optimize_layout(topo: Topology, settings: Settings = Settings(), *, progress
     elif time_limited:
         # out of time before a sparser layout passed: the best found so far that passes is the
         # paper rule's own layout (with the kept spots)
-        dense = chosen | cands.forced | np.array([src != "mount" for src in cands.source], dtype=bool)
+        dense = chosen | cands.forced | np.array([src in ("paper", "extra") for src in cands.source], dtype=bool)
         dense_check = check_coverage(topo, _layout_of(cands, dense), max_std_m=settings.max_std_m)
         if dense_check.passed:
             chosen, res_check = dense, dense_check
-            notes.append("time limit reached before a sparser layout passed check: this is the paper rule's "
+            notes.append(f"{PAPER_RULE_NOTE}: this is the paper rule's "
                          "layout (plus what was chosen); run longer for a sparse one")
     layout = _layout_of(cands, chosen)
     if res_check is None or (best_pass is None and res_check.reflectors != int(chosen.sum())):
         res_check = check_coverage(topo, layout, max_std_m=settings.max_std_m)
     passed = bool(res_check.passed and _extra_counts_ok(rows, chosen, settings) and not uncovered)
+    not_unique: tuple[Uncovered, ...] = ()
+    if settings.unique:
+        from reflectorcli.coverage.unique import check_unique, with_ambiguous_gaps
+
+        if uniq is None or uniq_chosen is None or not np.array_equal(uniq_chosen, chosen):
+            uniq = check_unique(topo, res_check, layout.xy, step=settings.unique_step_m, tol=settings.unique_tol_m)
+        res_check = with_ambiguous_gaps(topo, res_check, uniq)
+        passed = passed and uniq.unique
+        not_unique = _not_unique(uniq, stuck)
     mins = tuple((r.road, r.min_ahead) for r in res_check.roads)
     report("done", 1.0)
+    bound_proven = lp.status == 0 or lower > 0
     return OptimizeResult(layout, res_check, passed, int(chosen.sum()), cands.paper_count, n, max(lower, 0),
                           float(lp_bound), time.perf_counter() - t_start, rounds, time_limited, uncovered, settings,
-                          int(cands.forced.sum()), mins, tuple(notes))
+                          int(cands.forced.sum()), mins, tuple(notes), uniq, None, not_unique, bound_proven)
+
+
+def optimize_unique(topo: Topology, settings: Settings, *, progress: Progress | None = None,
+                    log: Callable[[str], None] | None = None, started: float | None = None) -> OptimizeResult:
+    """``optimize --unique``: first the fewest reflectors without the requirement (what ``optimize``
+    gives), then with it (offset candidates and look-alike cuts); the second result, carrying the
+    first's count as ``reflectors_without_unique``. The time limit covers both."""
+    from dataclasses import replace
+
+    t0 = time.perf_counter() if started is None else float(started)
+    base = optimize_layout(topo, replace(settings, unique=False), progress=progress, log=log, started=t0)
+    # large maps (repair mode) start from the plain optimum: the cuts then add what breaks the
+    # look-alikes instead of a cover solved again over four times the candidates
+    res = optimize_layout(topo, replace(settings, unique=True), progress=progress, log=log, started=t0,
+                          start_ids=base.layout.ids if base.passed and not base.only_paper_rule else None)
+    return replace(res, reflectors_without_unique=base.reflectors, wall_time_s=time.perf_counter() - t0,
+                   notes=tuple(dict.fromkeys((*base.notes, *res.notes))))
+
+
+def _cut_met(cut: Cut, chosen: NDArray[np.bool_]) -> bool:
+    d, m = cut
+    return bool(chosen[d].any() or (len(m) and bool((chosen[m[:, 0]] != chosen[m[:, 1]]).any())))
+
+
+def _add_cuts(uniq: Any, cviews: Any, chosen: NDArray[np.bool_], cuts: list[Cut], cut_of: dict[tuple[int, int], int],
+              stuck: set[tuple[int, int]], tol: float) -> int:
+    """Rows that break the proof's look-alike pairs (see :mod:`.unique`); returns how many are new
+    or narrowed."""
+    from reflectorcli.optimize.unique import cut_rows
+
+    pairs = uniq.alike_pairs(_CUTS_PER_POSE)
+    fresh = [(int(p), int(q)) for p, q in pairs.tolist() if (int(p), int(q)) not in stuck]
+    new_pairs = np.array([pq for pq in fresh if pq not in cut_of], dtype=np.int64).reshape(-1, 2)
+    added = 0
+    seen_rows: dict[bytes, int] = {c[0].tobytes() + b"|" + c[1].tobytes(): k for k, c in enumerate(cuts)}
+    for pq, cut in zip(map(tuple, new_pairs.tolist()), cut_rows(cviews, new_pairs, tol)):
+        key_pq = (int(pq[0]), int(pq[1]))
+        if not len(cut[0]) and not len(cut[1]):
+            stuck.add(key_pq)
+            continue
+        key = cut[0].tobytes() + b"|" + cut[1].tobytes()
+        if key in seen_rows:
+            cut_of[key_pq] = seen_rows[key]
+            continue
+        seen_rows[key] = cut_of[key_pq] = len(cuts)
+        cuts.append(cut)
+        added += 1
+    # a pair cut before is still alike: what was built for it did not break it (rule 5 hid it):
+    # strike the breakers built from its row
+    for pq in fresh:
+        k = cut_of.get(pq)
+        if k is None or not _cut_met(cuts[k], chosen):
+            continue
+        d, m = cuts[k]
+        d2 = d[~chosen[d]]
+        m2 = m[chosen[m[:, 0]] == chosen[m[:, 1]]] if len(m) else m
+        if not len(d2) and not len(m2):
+            stuck.add(pq)
+            continue
+        cuts[k] = (d2, m2)
+        added += 1
+    return added
+
+
+def _paper_fallback(topo: Topology, cands: Candidates, settings: Settings, t_start: float,
+                    stage: str) -> OptimizeResult:
+    """Out of time before any cover was solved: the paper rule's layout (with the kept spots),
+    checked; no bound is proven."""
+    dense = cands.forced | np.array([src in ("paper", "extra") for src in cands.source], dtype=bool)
+    layout = _layout_of(cands, dense)
+    res_check = check_coverage(topo, layout, max_std_m=settings.max_std_m)
+    notes = [f"{PAPER_RULE_NOTE}: this is the paper rule's layout; the time limit ran out during {stage}, "
+             "before any cover was solved (run longer for a sparse one)"]
+    uniq = None
+    passed = bool(res_check.passed and settings.min_ahead <= 2 and settings.min_total <= 3)
+    if settings.min_ahead > 2 or settings.min_total > 3:
+        notes.append("--min-ahead / --min-total above check's 2 / 3 were not verified")
+    if settings.unique:
+        from reflectorcli.coverage.unique import check_unique, with_ambiguous_gaps
+
+        uniq = check_unique(topo, res_check, layout.xy, step=settings.unique_step_m, tol=settings.unique_tol_m)
+        res_check = with_ambiguous_gaps(topo, res_check, uniq)
+        passed = passed and uniq.unique
+    mins = tuple((r.road, r.min_ahead) for r in res_check.roads)
+    return OptimizeResult(layout, res_check, passed, int(dense.sum()), cands.paper_count, len(cands), 0, 0.0,
+                          time.perf_counter() - t_start, 0, True, (), settings, int(cands.forced.sum()), mins,
+                          tuple(notes), uniq, None, (), False)
+
+
+def _not_unique(uniq: Any, stuck: set[tuple[int, int]]) -> tuple[Uncovered, ...]:
+    """The ambiguous stretches holding a pose of a pair no single candidate breaks."""
+    if not stuck or uniq is None:
+        return ()
+    bad = np.zeros(len(uniq.poses), dtype=bool)
+    for p, q in stuck:
+        if uniq.ambiguous[p]:
+            bad[p] = True
+        if uniq.ambiguous[q]:
+            bad[q] = True
+    out: list[Uncovered] = []
+    poses = uniq.poses
+    for st in uniq.stretches:
+        ri = uniq.road_ids.index(st.road)
+        sign = 1 if st.direction == "+" else -1
+        lo, hi = sorted((st.s_start, st.s_end))
+        sel = (poses.road == ri) & (poses.direction == sign) & (poses.s >= lo - 1e-9) & (poses.s <= hi + 1e-9)
+        if bad[sel].any():
+            out.append(Uncovered(st.road, st.direction, st.start, st.end, "ambiguous", 0, 1))
+    return tuple(out)
 
 
 def _counts(rows: _Rows, chosen: NDArray[np.bool_]) -> tuple[I64, I64]:
@@ -671,7 +952,8 @@ def _counts(rows: _Rows, chosen: NDArray[np.bool_]) -> tuple[I64, I64]:
 
 
 def _repair(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_], usable: NDArray[np.bool_],
-            conflicts: I64, n: int) -> NDArray[np.bool_] | None:
+            conflicts: I64, n: int, cuts: Sequence[Cut] = (), time_limit: float | None = None
+            ) -> NDArray[np.bool_] | None:
     """The fewest candidates to add so that every short sample meets its demands (chosen kept)."""
     ahd, tot = _counts(rows, chosen)
     short = (ahd < rows.need_ahead) | (tot < rows.need_total)
@@ -685,16 +967,22 @@ def _repair(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_], u
         use[cj[chosen[ci]]] = False
         use[ci[chosen[cj]]] = False
     use |= chosen
-    sol = _solve(urows, n, forced | chosen, use, conflicts, integral=True, time_limit=None)
+    open_cuts = [c for c in cuts if not _cut_met(c, chosen)]
+    sol = _solve(urows, n, forced | chosen, use, conflicts, integral=True, time_limit=time_limit, cuts=open_cuts)
     if sol.x is None:
         return None
     return sol.x | chosen
 
 
-def _prune(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """Drop chosen reflectors no sample needs (fewest-seen first). Sound: a reflector fewer hides
-    nothing more, so every pair still alive stays visible."""
+def _prune(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_],
+           cuts: Sequence[Cut] = ()) -> NDArray[np.bool_]:
+    """Drop chosen reflectors no sample needs (fewest-seen first) and no look-alike cut needs.
+    Sound: a reflector fewer hides nothing more, so every pair still alive stays visible."""
     chosen = chosen.copy()
+    cuts_of: dict[int, list[int]] = {}
+    for k, (d, m) in enumerate(cuts):
+        for j in np.unique(np.concatenate([d, m.reshape(-1)])).tolist():
+            cuts_of.setdefault(int(j), []).append(k)
     ahd, tot = _counts(rows, chosen)
     slack_a = ahd - rows.need_ahead
     slack_t = tot - rows.need_total
@@ -711,6 +999,13 @@ def _prune(rows: _Rows, chosen: NDArray[np.bool_], forced: NDArray[np.bool_]) ->
         smp = ps[a:b]
         ah = pa[a:b]
         if np.all(slack_t[smp] >= 1) and np.all(slack_a[smp[ah]] >= 1):
+            mine = cuts_of.get(int(j), ())
+            if mine:
+                chosen[j] = False
+                still = all(_cut_met(cuts[k], chosen) for k in mine)
+                chosen[j] = True
+                if not still:
+                    continue
             chosen[j] = False
             np.subtract.at(slack_t, smp, 1)
             np.subtract.at(slack_a, smp[ah], 1)
