@@ -36,7 +36,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import shapely
@@ -308,7 +308,7 @@ def candidates_of(topo: Topology, *, offsets: bool = False) -> Candidates:
             xy.append((ox, oy))
             road.append(orid)
             node.append(None)
-            side.append(osd)
+            side.append(cast(Side, osd))
             source.append("offset")
     cxy = np.array(xy, dtype=float).reshape(-1, 2)
     cand_layout = Layout(paper.map_name, paper.diameter, paper.height, tuple(ids), cxy, tuple(road), tuple(node),
@@ -568,7 +568,8 @@ def _solve(rows: list[tuple[NDArray[np.int64], int]], n: int, forced: NDArray[np
     lo = np.concatenate([(forced & usable).astype(float), np.zeros(n_z)])
     cost = np.concatenate([np.ones(n), np.zeros(n_z)])
     integ = np.concatenate([np.ones(n) if integral else np.zeros(n), np.zeros(n_z)])
-    res = milp(cost, integrality=integ, bounds=Bounds(lo, ub), constraints=constraints, options=opts)
+    res = milp(cost, integrality=integ.astype(np.int64), bounds=Bounds(lo, ub), constraints=constraints,
+               options=cast(Any, opts))
     x = None
     if res.x is not None:
         x = res.x[:n] > 0.5 if integral else None

@@ -51,7 +51,7 @@ def unique_summary(unique: "UniqueResult", *, max_rows: int = 40) -> RenderableT
     if not amb:
         return Text(head.replace("are ambiguous", "are ambiguous: none") + ": one scan tells every pose.",
                     style="green")
-    t = Table(title=head, title_justify="left", show_edge=False)
+    t = FitTable(title=head, title_justify="left", show_edge=False)
     for col in ("road", "dir", "from", "to", "length m", "look-alikes", "nearest look-alike (lidar x, y, heading)"):
         t.add_column(col, justify="right" if col in ("length m", "look-alikes") else "left")
     rows = sorted(unique.stretches, key=lambda s: -s.length)

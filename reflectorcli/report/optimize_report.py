@@ -63,7 +63,7 @@ def optimize_summary(res: "OptimizeResult", *, max_rows: int = 40) -> Renderable
             u.add_row(item.explain())
         parts.append(u)
     if res.not_unique:
-        nu = Table(title="not unique: no layout from the candidates tells these poses from their look-alikes",
+        nu = FitTable(title="not unique: no layout from the candidates tells these poses from their look-alikes",
                    title_justify="left", show_edge=False)
         nu.add_column("stretch")
         for item in res.not_unique[:max_rows]:
