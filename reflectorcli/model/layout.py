@@ -255,11 +255,11 @@ class _LayoutDoc(msgspec.Struct, forbid_unknown_fields=True, frozen=True):
     kind: LayoutKind
     version: Literal[1]
     map_name: str
-    diameter_m: Annotated[float, msgspec.Meta(gt=0)]
+    diameter_m: Annotated[float, msgspec.Meta(gt=0, le=2)]  # schema.ReflectorSize
     reflectors: list[_Reflector]
     map: Optional[str] = None
     map_version: Optional[str] = None
-    height_m: Annotated[float, msgspec.Meta(ge=0)] = 0.2
+    height_m: Annotated[float, msgspec.Meta(ge=0, le=20)] = 0.2  # schema.Height
     calibration_nodes: list[str] = []
     start_nodes: list[_StartNode] = []
     dropped: list[_Dropped] = []
