@@ -49,6 +49,7 @@ CAPS: dict[str, Cap] = {c.key: c for c in (
         2_555_680),
     Cap("simulated steps", 2_000_000, "steps of one simulated run (time limit / sim.dt_s)", 60_192),
     Cap("shiny spots", 1_000, "`world.shiny` entries of a mission", 0),
+    Cap("movers", 1_000, "`disturbance.movers` entries of a mission (each one tested against every beam of a scan)", 0),
     Cap("DXF entities", 100_000, "records of a drawing as written, and its entities once blocks (INSERT, "
         "MINSERT) are expanded", 0),
 )}
@@ -108,6 +109,7 @@ _HINTS = {
                    "or optimize the site in parts",
     "simulated steps": "shorten the mission, raise sim.dt_s or lower sim.max_time_s",
     "shiny spots": "a few shiny spots show the effect; sunlight belongs in `interference:`",
+    "movers": "a few people and forklifts show the effect; give a long walk as one mover's path",
     "DXF entities": "check blocks that insert themselves or huge MINSERT arrays; explode the drawing in CAD",
 }
 

@@ -462,6 +462,7 @@ def _build(spec: MissionFile, path: Path, marked: Marked, topo: Topology | None,
 
     budget.refuse_obstacles(spec.world.obstacles, marked, ("world", "obstacles"))
     budget.refuse(marked, ("world", "shiny"), "shiny spots", len(spec.world.shiny))
+    budget.refuse(marked, ("disturbance", "movers"), "movers", len(spec.disturbance.movers))
 
     world_layout, world_obst, w_issues = world_issues(spec, path, marked, topo, layout, load_layout)
     issues += w_issues

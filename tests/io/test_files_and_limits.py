@@ -269,6 +269,8 @@ CAP_CASES = {
     "sight pairs": (100, lambda t: ("optimize", _small_map(t, ""))),
     "simulated steps": (100, lambda t: ("run", _mission_with(t, ""))),
     "shiny spots": (1, lambda t: ("run", _mission_with(t, "world: {shiny: [{at: [3, 2]}, {at: [4, 2]}]}\n"))),
+    "movers": (1, lambda t: ("run", _mission_with(
+        t, "disturbance: {movers: [{id: a, path: [[3, 2]]}, {id: b, path: [[4, 2]]}]}\n"))),
     "DXF entities": (3, lambda t: issue26_cases._imp(t, issue26_cases._dxf(t, lambda d, m: [
         m.add_line((0, 2 + k), (3, 2 + k), dxfattribs={"layer": "WALLS"}) for k in range(5)]))),
 }
