@@ -25,17 +25,7 @@ sys.path[:0] = [str(ROOT / "tests" / "support"), str(ROOT / "tests")]
 
 import issue26_cases  # noqa: E402
 
-_MEASURE = """
-import sys
-sys.argv = ["reflectorcli", *sys.argv[1:]]
-try:
-    from reflectorcli.cli import main
-    main()
-finally:
-    # VmHWM: this process's peak (ru_maxrss would carry the parent's high-water mark over exec)
-    hwm = next(l.split()[1] for l in open("/proc/self/status") if l.startswith("VmHWM"))
-    sys.stderr.write(f"\\nmaxrss_kb={hwm}\\n")
-"""
+_MEASURE = issue26_cases.MEASURE_SCRIPT
 
 
 def run_case(name: str) -> tuple[int | str, float, int]:

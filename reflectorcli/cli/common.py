@@ -19,7 +19,7 @@ import typer
 from ..errors import ExitCode, InputError, Issue, UsageError
 
 __all__ = ["app", "out", "err", "handled", "warn_issues", "emit_json", "check_writable", "EXIT_OK", "EXIT_FAIL",
-           "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPT", "parse_levels", "refuse_clobber", "output_kind"]
+           "EXIT_INPUT", "EXIT_BUG", "EXIT_INTERRUPT", "parse_levels", "refuse_clobber", "output_kind", "plan_of"]
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_BUG, EXIT_INTERRUPT = ExitCode.OK, ExitCode.FAIL, ExitCode.INPUT, ExitCode.BUG, ExitCode.INTERRUPT
 
@@ -241,3 +241,19 @@ def note_first_compile() -> None:
         # one whole line, written before any progress display starts: never wrapped at the console's
         # width nor cut by a bar's redraw
         _print_error("compiling the simulator's kernels (the first run on this machine; cached afterwards, 10–20 s) ...")
+
+
+def plan_of(topo: Any, layout_file: Path | None) -> Any:
+    """The layout a command works on: ``layout_file`` when given (refused when it was made for
+    another map), else the paper rule's layout of ``topo``."""
+    if layout_file is None:
+        from reflectorcli.planning.placement import generate_layout
+
+        return generate_layout(topo)
+    from reflectorcli.model.layout import load_layout
+
+    plan = load_layout(layout_file)
+    if plan.map_name != topo.name:
+        raise UsageError(f"layout '{layout_file}' is for map '{plan.map_name}', not '{topo.name}'",
+                         hint="give the map the layout was made from")
+    return plan

@@ -10,7 +10,7 @@ from typing import Annotated, Optional
 import typer
 
 from ..errors import UsageError
-from .common import app, check_writable, emit_json, handled, out, refuse_clobber
+from .common import app, check_writable, emit_json, handled, out, plan_of, refuse_clobber
 
 __all__ = ["export_cmd"]
 
@@ -67,9 +67,7 @@ def export_cmd(
     with handled():
         from reflectorcli.interchange.graph import DEFAULT_VEHICLE_TYPE, node_tolerances, site_graph
         from reflectorcli.io.files import atomic_write
-        from reflectorcli.model.layout import load_layout
         from reflectorcli.model.topology import load_map
-        from reflectorcli.planning.placement import generate_layout
         from reflectorcli.units import json_float
 
         check_writable(output, f"{fmt.value} export")
@@ -77,13 +75,7 @@ def export_cmd(
         if vehicle_type is not None and not vehicle_type.strip():
             raise UsageError("--vehicle-type is empty")
         topo = load_map(map_file)
-        if layout_file is not None:
-            lay = load_layout(layout_file)
-            if lay.map_name != topo.name:
-                raise UsageError(f"layout '{layout_file}' is for map '{lay.map_name}', not '{topo.name}'",
-                                 hint="give the map the layout was made from")
-        else:
-            lay = generate_layout(topo)
+        lay = plan_of(topo, layout_file)
         speed = None
         if mission_file is not None:
             from reflectorcli.sim.mission import load_mission

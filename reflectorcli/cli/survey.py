@@ -19,6 +19,7 @@ from .common import (
     err,
     handled,
     out,
+    plan_of,
     refuse_clobber,
 )
 from .progress import Quiet
@@ -70,9 +71,7 @@ def survey_cmd(
         reflectorcli survey maps/paper-1m.yaml --check measured.csv --write-layout out/as-built.yaml
     """
     with handled():
-        from reflectorcli.model.layout import load_layout
         from reflectorcli.model.topology import load_map
-        from reflectorcli.planning.placement import generate_layout
 
         if check is not None:
             if formats:
@@ -87,13 +86,7 @@ def survey_cmd(
             if write_layout_path is not None:
                 raise UsageError("--write-layout needs --check MEASURED.csv")
         topo = load_map(map_file)
-        if layout_file is not None:
-            plan = load_layout(layout_file)
-            if plan.map_name != topo.name:
-                raise UsageError(f"layout '{layout_file}' is for map '{plan.map_name}', not '{topo.name}'",
-                                 hint="give the map the layout was made from")
-        else:
-            plan = generate_layout(topo)
+        plan = plan_of(topo, layout_file)
         if check is not None:
             _run_check(topo, plan, check, tolerance_m, write_layout_path, json_out)
         else:

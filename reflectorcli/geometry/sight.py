@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -43,7 +44,20 @@ class ConvexParts:
         return len(self.owner)
 
     def group_of(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """(group number, index within group) of every part."""
+        """(group number, index within group) of every part (computed once)."""
+        return self._group_of
+
+    @cached_property
+    def tree(self) -> Any:
+        """A shapely STRtree over the parts' bounding boxes, built on first use and kept: a
+        caller asking many sight-line questions of the same obstacles builds it once."""
+        import shapely
+
+        bb = self.bbox
+        return shapely.STRtree(shapely.box(bb[:, 0], bb[:, 1], bb[:, 2], bb[:, 3]))
+
+    @cached_property
+    def _group_of(self) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
         g = np.concatenate([np.full(len(v), k, dtype=np.int64) for k, (v, _) in enumerate(self.groups)]
                            or [np.zeros(0, dtype=np.int64)])
         i = np.concatenate([np.arange(len(v), dtype=np.int64) for v, _ in self.groups]
@@ -188,10 +202,8 @@ def sightline_blocked(p: NDArray[np.float64], q: NDArray[np.float64], parts: Con
     lo = np.minimum(p, q)
     hi = np.maximum(p, q)
     gidx, widx = parts.group_of()
-    # candidate parts by bounding box (an R-tree over the parts' boxes); exact test below
-    bb = parts.bbox
-    tree = shapely.STRtree(shapely.box(bb[:, 0], bb[:, 1], bb[:, 2], bb[:, 3]))
-    si, pi = tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
+    # candidate parts by bounding box (the parts' R-tree, built once per ConvexParts); exact test below
+    si, pi = parts.tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
     for g, (verts, _) in enumerate(parts.groups):
         sel = gidx[pi] == g
         if not sel.any():

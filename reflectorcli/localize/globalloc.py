@@ -232,8 +232,6 @@ class GlobalLocalizer:
         if len(self.shapes) != len(xy):
             raise ValueError(f"{len(self.shapes)} shapes for {len(xy)} reflectors")
         self.parts: ConvexParts | None = None
-        self._obst_tree: Any = None
-        self._group_of: tuple[I64, I64] = (np.zeros(0, np.int64), np.zeros(0, np.int64))
         if len(obstacles):
             from reflectorcli.geometry.sight import convex_parts
 
@@ -307,32 +305,12 @@ class GlobalLocalizer:
         return vis
 
     def _blocked(self, p: F, q: F) -> NDArray[np.bool_]:
-        """Whether an obstacle crosses each sight line ``p -> q[i]`` (as
-        :func:`reflectorcli.geometry.sight.sightline_blocked`, with the parts' tree built once)."""
-        import shapely
+        """Whether an obstacle crosses each sight line ``p -> q[i]`` (the parts keep their R-tree
+        between scans, :attr:`ConvexParts.tree`)."""
+        from reflectorcli.geometry.sight import sightline_blocked
 
-        from reflectorcli.geometry.sight import shadow_constraints
-
-        parts = self.parts
-        assert parts is not None
-        if self._obst_tree is None:
-            bb = parts.bbox
-            self._obst_tree = shapely.STRtree(shapely.box(bb[:, 0], bb[:, 1], bb[:, 2], bb[:, 3]))
-            self._group_of = parts.group_of()
-        out = np.zeros(len(q), dtype=bool)
-        pp = np.broadcast_to(p, q.shape)
-        lo, hi = np.minimum(pp, q), np.maximum(pp, q)
-        si, pi = self._obst_tree.query(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
-        gidx, widx = self._group_of
-        for g, (verts, _) in enumerate(parts.groups):
-            sel = gidx[pi] == g
-            if not sel.any():
-                continue
-            s_g = si[sel]
-            a, c, ok = shadow_constraints(q[s_g], verts[widx[pi[sel]]])
-            inside = np.where(ok, np.einsum("bki,bi->bk", a, pp[s_g]) < c, True).all(axis=1)
-            out[s_g[inside]] = True
-        return out
+        assert self.parts is not None
+        return sightline_blocked(np.broadcast_to(p, q.shape), q, self.parts)
 
     # ------------------------------------------------------------------ one scan
     def localize(self, ranges_m: ArrayLike, bearings_rad: ArrayLike, *, miss_prob: float = 0.0,

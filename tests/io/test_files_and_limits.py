@@ -182,17 +182,7 @@ CASE_MEMORY_KB = 500 << 10
 SLOW = {"road_grid_optimize": 2, "extra_many": 2}
 MEMORY_CASES = ("recursive_alias", "mount_pitch_nano", "mount_2000km", "world_obstacles_repeat", "road_grid_optimize",
                 "step_m_tiny", "dxf_minsert", "dxf_self_insert", "dxf_huge_circle", "dxf_many_racks")
-_MEASURE = """
-import sys
-sys.argv = ["reflectorcli", *sys.argv[1:]]
-try:
-    from reflectorcli.cli import main
-    main()
-finally:
-    # VmHWM: this process's peak (ru_maxrss would carry the parent's high-water mark over exec)
-    hwm = next(l.split()[1] for l in open("/proc/self/status") if l.startswith("VmHWM"))
-    sys.stderr.write(f"\\nmaxrss_kb={hwm}\\n")
-"""
+_MEASURE = issue26_cases.MEASURE_SCRIPT
 
 
 @pytest.fixture(scope="module")

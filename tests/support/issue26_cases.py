@@ -362,3 +362,18 @@ CASES: dict[str, Callable[[Path], Case]] = {
     if callable(fn) and not name.startswith("_") and getattr(fn, "__module__", None) == __name__
     and name not in ("CASES",)
 }
+
+
+#: run a command in a child process and report its peak memory (VmHWM) on stderr; shared by the
+#: memory tests and benchmarks/bench_budgets.py
+MEASURE_SCRIPT = """
+import sys
+sys.argv = ["reflectorcli", *sys.argv[1:]]
+try:
+    from reflectorcli.cli import main
+    main()
+finally:
+    # VmHWM: this process's peak (ru_maxrss would carry the parent's high-water mark over exec)
+    hwm = next(l.split()[1] for l in open("/proc/self/status") if l.startswith("VmHWM"))
+    sys.stderr.write(f"\\nmaxrss_kb={hwm}\\n")
+"""
